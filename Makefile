@@ -1,0 +1,28 @@
+# pantilt: the two commands a newcomer types are `make demo` and `make test`.
+SHELL := /bin/bash
+WS := ros2_ws
+RUN := source $(WS)/setup.bash &&
+
+.PHONY: setup demo test lint bench tables clean
+
+setup:
+	@scripts/setup.sh
+
+demo: setup
+	@$(RUN) python $(WS)/launch/demo.py
+
+test: setup
+	@$(RUN) python -m ruff check src ros2_ws tests
+	@$(RUN) python -m pytest
+
+lint: setup
+	@$(RUN) python -m ruff check src ros2_ws tests
+
+bench: setup
+	@$(RUN) pantilt bench
+
+tables: setup
+	@$(RUN) pantilt tables
+
+clean:
+	rm -rf $(WS)/build $(WS)/install $(WS)/log

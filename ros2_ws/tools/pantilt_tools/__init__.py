@@ -1,0 +1,1 @@
+"""pantilt workspace tools: launch library, ros2 command, experiment runner and benchmarks."""
