@@ -1,0 +1,1 @@
+"""Experiments: scenarios, the in-process closed loop, the graph runner, the paper's tables."""
