@@ -24,6 +24,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'tracker = pantilt_vision.tracker_node:main',
         ],
     },
 )
