@@ -19,11 +19,13 @@ setup(
     zip_safe=True,
     maintainer='pantilt maintainers',
     maintainer_email='maintainers@pantilt.dev',
-    description='Stewart-platform base disturbance generator: waveforms, 6-6 inverse kinematics and the disturbance node.',
+    description=('Stewart-platform base disturbance generator: waveforms, 6-6 inverse kinematics '
+                 'and the disturbance node.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'disturbance = stewart_disturbance.disturbance_node:main',
         ],
     },
 )
