@@ -1,0 +1,119 @@
+"""The project's nodes as launch ``Node`` descriptions (shared by the launch scripts and tools).
+
+Every node takes its parameters from ``ros2_ws/config/<node name>.yaml`` when that file exists, then
+from the extra files given, then from its ``ros_arguments`` (``-p`` overrides win over files).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from pantilt_tools.launch.errors import LaunchError
+from pantilt_tools.launch.node import Node
+from pantilt_tools.launch.paths import config_path
+
+CONTROLLERS = ('asc', 'avc', 'off')
+
+
+def node_parameters(name: str, extra: Sequence[str | Path] = (), *, quiet: bool = False) -> list[Path]:
+    """Return the parameter files of node ``name``: its ``ros2_ws/config/<name>.yaml``, then ``extra``.
+
+    Args:
+        name: Node name.
+        extra: More files, in order (later ones win).
+        quiet: Do not report a missing ``<name>.yaml`` on stdout.
+
+    Raises:
+        LaunchError: If an extra file does not exist.
+    """
+    files = []
+    own = config_path(name)
+    if own.is_file():
+        files.append(own)
+    elif not quiet:
+        print(f'[launch] {name}: no params file {own}, node defaults', file=sys.stdout, flush=True)
+    for f in extra:
+        path = Path(f)
+        if not path.is_file():
+            raise LaunchError(f'{name}: params file not found: {path}')
+        files.append(path)
+    return files
+
+
+def resolve_preset(preset: str, node: str | None = None) -> Path:
+    """Find a parameter preset file.
+
+    Looked up as an existing path, else ``ros2_ws/config/<node>/<preset>.yaml``, else
+    ``ros2_ws/config/<preset>.yaml``.
+
+    Args:
+        preset: A path or a preset name (e.g. ``yaw-0.3`` for node ``disturbance``).
+        node: Node whose preset folder to search first.
+
+    Raises:
+        LaunchError: If none exists (the message lists the presets of ``node``).
+    """
+    path = Path(preset)
+    if path.is_file():
+        return path
+    candidates = ([config_path(f'{node}/{preset}')] if node else []) + [config_path(preset)]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    folder = candidates[0].parent
+    known = sorted(p.stem for p in folder.glob('*.yaml'))
+    raise LaunchError(f"preset '{preset}': no such file, nor {' nor '.join(map(str, candidates))}"
+                      + (f" (presets in {folder}: {', '.join(known)})" if known else ''))
+
+
+def _sim_time(sim_time: bool) -> list[str]:
+    return ['-p', 'use_sim_time:=true'] if sim_time else []
+
+
+def disturbance_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False,
+                     required: bool = True, quiet: bool = False) -> Node:
+    """The Stewart base-disturbance generator (``stewart_disturbance disturbance``)."""
+    return Node('stewart_disturbance', 'disturbance', name='disturbance',
+                parameters=node_parameters('disturbance', extra_params, quiet=quiet),
+                ros_arguments=_sim_time(sim_time), required=required)
+
+
+def hardware_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False, lockstep: bool = False,
+                  quiet: bool = False) -> Node:
+    """The pan/tilt hardware node with the ``sim`` backend; with ``sim_time`` it owns time (/clock)."""
+    args = ['-p', 'backend:=sim']
+    if sim_time or lockstep:
+        args += ['-p', 'sim_time:=true']
+    if lockstep:
+        args += ['-p', 'lockstep:=true']
+    return Node('pantilt_hw', 'hardware', name='hardware',
+                parameters=node_parameters('hardware', extra_params, quiet=quiet),
+                ros_arguments=args, required=True)
+
+
+def tracker_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False,
+                 quiet: bool = False) -> Node:
+    """The vision tracker (centroid, eq. 5)."""
+    return Node('pantilt_vision', 'tracker', name='tracker',
+                parameters=node_parameters('tracker', extra_params, quiet=quiet),
+                ros_arguments=_sim_time(sim_time), required=True)
+
+
+def controller_node(*, controller: str | None = None, extra_params: Sequence[str | Path] = (),
+                    sim_time: bool = False, quiet: bool = False) -> Node:
+    """The controller (``controller:=asc|avc|off``; None keeps the params file's choice).
+
+    Raises:
+        LaunchError: On an unknown controller type.
+    """
+    args = _sim_time(sim_time)
+    if controller is not None:
+        if controller not in CONTROLLERS:
+            raise LaunchError(f"controller: '{controller}' must be one of {', '.join(CONTROLLERS)}")
+        # quoted: `-p` values are YAML, where a bare `off` would be the bool false
+        args += ['-p', f"controller:='{controller}'"]
+    return Node('pantilt_control', 'controller', name='controller',
+                parameters=node_parameters('controller', extra_params, quiet=quiet),
+                ros_arguments=args, required=True)
