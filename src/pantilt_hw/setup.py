@@ -19,11 +19,14 @@ setup(
     zip_safe=True,
     maintainer='pantilt maintainers',
     maintainer_email='maintainers@pantilt.dev',
-    description='Pan/tilt hardware interface: motor torque and RVDT driver node with a simulator backend (plant of eq. 1, camera rendering), and a real camera node.',
+    description=('Pan/tilt hardware interface: motor torque and RVDT driver node with a simulator backend '
+                 '(plant of eq. 1, camera rendering), and a real camera node.'),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'hardware = pantilt_hw.hardware_node:main',
+            'camera = pantilt_hw.camera_node:main',
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""Pan/tilt hardware interface: motor torque and RVDT driver node with a simulator backend (plant of eq. 1, camera rendering), and a real camera node."""
+"""Pan/tilt hardware interface: torque and RVDT driver node, its simulator backend, a camera node."""

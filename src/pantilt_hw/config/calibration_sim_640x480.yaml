@@ -1,0 +1,22 @@
+# camera_calibration format: the simulated camera of pantilt_hw (f = 800 px, principal point at the image
+# centre, no distortion).
+image_width: 640
+image_height: 480
+camera_name: pantilt_sim
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [800.0, 0.0, 319.5, 0.0, 800.0, 239.5, 0.0, 0.0, 1.0]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [0.0, 0.0, 0.0, 0.0, 0.0]
+rectification_matrix:
+  rows: 3
+  cols: 3
+  data: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+projection_matrix:
+  rows: 3
+  cols: 4
+  data: [800.0, 0.0, 319.5, 0.0, 0.0, 800.0, 239.5, 0.0, 0.0, 0.0, 1.0, 0.0]

@@ -1,0 +1,334 @@
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from geometry_msgs.msg import Transform, Twist
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Float64MultiArray, Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from pantilt_hw.hardware_node import HardwareNode, build_config, start
+
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+GUARD_S = 30.0      # a failure guard for spinning, not a timing assertion
+
+
+@pytest.fixture
+def ros():
+    rclpy.init()
+    executor = SingleThreadedExecutor()
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    yield executor, add
+    for node in nodes:
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown()
+
+
+def spin_until(executor, condition):
+    deadline = time.monotonic() + GUARD_S
+    while not condition():
+        assert time.monotonic() < deadline, 'condition not reached'
+        executor.spin_once(timeout_sec=0.05)
+
+
+class Probe(Node):
+    """Records the hardware node's outputs; publishes commands, acks and base motion."""
+
+    def __init__(self, name='probe'):
+        super().__init__(name)
+        self.truth, self.joint_states, self.images, self.clock = [], [], [], None
+        self.create_subscription(Clock, '/clock', self._on_clock, RELIABLE)
+        self.create_subscription(JointState, '/sim/ground_truth', self.truth.append, RELIABLE)
+        self.create_subscription(JointState, '/pantilt/joint_states', self.joint_states.append, RELIABLE)
+        self.create_subscription(Image, '/camera/image_raw', self._on_image, qos_profile_sensor_data)
+        self.command = self.create_publisher(Float64MultiArray, '/pantilt/effort_command', RELIABLE)
+        self.ack = self.create_publisher(Header, '/control/processed', RELIABLE)
+        self.base = self.create_publisher(MultiDOFJointTrajectory, '/stewart/base_motion', RELIABLE)
+        self.on_image = None
+
+    def _on_clock(self, msg):
+        self.clock = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def _on_image(self, msg):
+        self.images.append(msg)
+        if self.on_image is not None:
+            self.on_image(msg)
+
+    def send(self, data):
+        self.command.publish(Float64MultiArray(data=[float(x) for x in data]))
+
+
+def hardware(**params):
+    return HardwareNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def stamp_s(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def base_motion_message(duration_s=4.0, step_s=0.01, amplitude=0.01, frequency=0.5):
+    """One message: a yaw tone sampled every step_s from t = 0 (value, rate, accel)."""
+    msg = MultiDOFJointTrajectory(joint_names=['base'])
+    w = 2 * math.pi * frequency
+    for i in range(int(duration_s / step_s) + 1):
+        t = i * step_s
+        yaw = amplitude * math.sin(w * t)
+        point = MultiDOFJointTrajectoryPoint()
+        transform = Transform()
+        transform.rotation.z, transform.rotation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        rate, accel = Twist(), Twist()
+        rate.angular.z = amplitude * w * math.cos(w * t)
+        accel.angular.z = -amplitude * w * w * math.sin(w * t)
+        point.transforms, point.velocities, point.accelerations = [transform], [rate], [accel]
+        point.time_from_start.sec, point.time_from_start.nanosec = int(t), round((t % 1) * 1e9)
+        msg.points.append(point)
+    return msg
+
+
+# -- configuration ------------------------------------------------------------------------------------
+def test_defaults_build_the_reference_rig(ros):
+    node = ros[1](hardware())
+    config = build_config(node.parameter_values())
+    assert config.rig.m == (2132.0, 79100.0) and config.rig.dac_bits == 12
+    np.testing.assert_allclose(config.limits.torque_limit, (20 / 2132.0, 20 / 79100.0))
+    assert config.camera.focal_px == 800.0 and config.timing.frame_rate_hz == 10.0
+    assert config.timing.delay_frames == 1 and config.joint_state_rate_hz == 100.0
+
+
+@pytest.mark.parametrize('name, value, match', [
+    ('safety.position_min', [1.0, -0.6], 'position_min'),
+    ('safety.torque_limit', [0.01], 'torque_limit'),
+    ('rig.m', [1.0, -2.0], 'rig.m'),
+    ('camera.occlusions', [1.0, 2.0, 3.0], 'occlusions'),
+    ('camera.occlusions', [2.0, 1.0], 'occlusions'),
+    ('camera.target_level', 250, 'target_level'),
+    ('lockstep', True, 'sim_time'),
+    ('integration_step_s', 0.009, None),          # valid: ≤ the 10 ms joint-state period
+])
+def test_parameter_sets_are_checked_across_parameters(ros, name, value, match):
+    node = ros[1](hardware())
+    result = node.set_parameters([Parameter(name, value=value)])[0]
+    assert result.successful == (match is None)
+    if match is not None:
+        assert match in result.reason
+
+
+def test_config_file_mirrors_the_defaults(ros):
+    path = Path(__file__).resolve().parents[3] / 'ros2_ws' / 'config' / 'hardware.yaml'
+    if not path.is_file():
+        pytest.skip('not in the pantilt workspace')
+
+    def flatten(tree, prefix=''):
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                yield from flatten(value, f'{prefix}{key}.')
+            else:
+                yield f'{prefix}{key}', value
+
+    values = dict(flatten(yaml.safe_load(path.read_text())['hardware']['ros__parameters']))
+    defaults = ros[1](hardware()).parameter_values()
+    assert set(values) <= set(defaults)
+    assert {k for k, v in defaults.items() if v is not None} == set(values)
+    for key, value in values.items():
+        assert value == defaults[key], key
+
+
+def test_read_only_and_range_checked_parameters(ros):
+    node = ros[1](hardware())
+    assert not node.set_parameters([Parameter('backend', value='sim')])[0].successful
+    assert not node.set_parameters([Parameter('joint_state_rate_hz', value=50.0)])[0].successful
+    assert not node.set_parameters([Parameter('rig.dac_bits', value=40)])[0].successful
+
+
+def test_unknown_backend_fails_configure(ros):
+    node = ros[1](hardware(backend='stepper'))
+    assert 'unknown backend' in start(node)
+    assert node.config is None and not node.active
+
+
+@pytest.mark.parametrize('args', [['-p', 'backend:=foo'], ['-p', 'rig.friction:=-1.0'],
+                                  ['-p', 'lockstep:=true']])
+def test_invalid_parameters_at_start_exit_non_zero_without_traceback(args):
+    proc = subprocess.run([sys.executable, '-m', 'pantilt_hw.hardware_node', '--ros-args', *args],
+                          capture_output=True, text=True, timeout=60, env=os.environ.copy())
+    assert proc.returncode == 1
+    assert 'Traceback' not in proc.stderr
+
+
+# -- lifecycle ----------------------------------------------------------------------------------------
+def test_lifecycle_through_services_and_commands_only_when_active(ros):
+    executor, add = ros
+    node = add(hardware(sim_time=True, real_time_factor=1.0, **{'safety.command_timeout_s': 60.0}))
+    probe = add(Probe())
+    change = probe.create_client(ChangeState, '/hardware/change_state')
+    get = probe.create_client(GetState, '/hardware/get_state')
+
+    def transition(tid):
+        future = change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        executor.spin_until_future_complete(future, timeout_sec=GUARD_S)
+        return future.result().success
+
+    def state():
+        future = get.call_async(GetState.Request())
+        executor.spin_until_future_complete(future, timeout_sec=GUARD_S)
+        return future.result().current_state.id
+
+    assert change.wait_for_service(timeout_sec=GUARD_S)
+    assert state() == State.PRIMARY_STATE_UNCONFIGURED
+    assert transition(Transition.TRANSITION_CONFIGURE)
+    assert state() == State.PRIMARY_STATE_INACTIVE
+    spin_until(executor, lambda: len(probe.joint_states) > 5)          # state while inactive
+    probe.send([0.005, 0.0001])
+    spin_until(executor, lambda: node.safety.counters.dropped.get('inactive', 0) == 1)
+    np.testing.assert_array_equal(node.driver.plant.torque_command, (0.0, 0.0))
+    assert transition(Transition.TRANSITION_ACTIVATE)
+    probe.send([0.005, 0.0001])
+    spin_until(executor, lambda: node.driver.plant.torque_command[0] != 0.0)
+    expected, _ = node.driver.plant.quantise_torque([0.005, 0.0001])
+    np.testing.assert_array_equal(node.driver.plant.torque_command, expected)
+    n = len(probe.joint_states)
+    spin_until(executor, lambda: len(probe.joint_states) > n + 10 and probe.joint_states[-1].effort[0] > 4e-3)
+    assert transition(Transition.TRANSITION_DEACTIVATE)
+    np.testing.assert_array_equal(node.driver.plant.torque_command, (0.0, 0.0))
+    n = len(probe.joint_states)
+    spin_until(executor, lambda: len(probe.joint_states) > n + 50)        # still publishing
+    assert abs(probe.joint_states[-1].effort[0]) < 1e-6                    # the lag decayed to zero
+    assert transition(Transition.TRANSITION_CLEANUP)
+    assert state() == State.PRIMARY_STATE_UNCONFIGURED and node.driver is None
+
+
+def test_watchdog_trip_and_recovery_on_sim_time(ros):
+    # Lock-step holds the simulation while the probe handles an image (image k arrives at t = 0.1·(k+1)),
+    # so the node's state is inspected at known sim instants.
+    executor, add = ros
+    node = add(hardware(sim_time=True, lockstep=True, lockstep_timeout_s=60.0, lockstep_base_motion=False))
+    probe = add(Probe())
+    seen = []
+
+    def script(msg):
+        k = len(probe.images) - 1
+        seen.append((k, node._t, node.safety.watchdog.tripped, node.driver.plant.torque_command[0]))
+        if k in (0, 4):
+            probe.send([2e-4 - 1e-4 * k / 4, 0.0])      # small: far from the travel limits
+        probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='image'))
+
+    probe.on_image = script
+    assert start(node) == ''
+    spin_until(executor, lambda: len(seen) >= 7)
+    t = [round(s[1], 9) for s in seen]
+    assert t[:7] == [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7]
+    tripped = [s[2] for s in seen[:7]]
+    torque = [s[3] != 0.0 for s in seen[:7]]
+    # command at 0.1: fresh through 0.4 (age 0.3 s), stale at 0.5; the command at 0.5 recovers.
+    assert tripped == [False, False, False, False, True, False, False]
+    assert torque == [False, True, True, True, False, True, True]
+    assert node.safety.watchdog.trips == 1
+
+
+def test_malformed_commands_are_dropped_and_counted(ros):
+    executor, add = ros
+    node = add(hardware(sim_time=True, real_time_factor=5.0))
+    probe = add(Probe())
+    assert start(node) == ''
+    probe.send([0.001])
+    probe.send([math.nan, 0.0])
+    probe.send([0.0, math.inf, 1.0])
+    probe.send([0.0, math.inf])
+    spin_until(executor, lambda: node.safety.counters.dropped_total == 4)
+    assert node.safety.counters.dropped == {'wrong_length': 2, 'non_finite': 2}
+    assert node.safety.counters.accepted == 0
+    np.testing.assert_array_equal(node.driver.plant.torque_command, (0.0, 0.0))
+
+
+def test_motors_off_the_camera_follows_the_base_and_images_are_delayed(ros):
+    executor, add = ros
+    node = add(hardware(sim_time=True, lockstep=True, lockstep_timeout_s=60.0))
+    probe = add(Probe())
+    delivered = []
+
+    def ack(msg):          # the simulation waits for this ack: its time is the delivery instant
+        delivered.append(node._t)
+        probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='image'))
+
+    probe.on_image = ack
+    assert start(node) == ''         # the simulation waits at t = 0 for the base motion
+    probe.base.publish(base_motion_message())
+    spin_until(executor, lambda: len(probe.images) >= 10)
+    for image, t in zip(probe.images, delivered):
+        assert image.encoding == 'mono8' and (image.width, image.height) == (640, 480)
+        assert t == pytest.approx(stamp_s(image) + 0.1, abs=1e-9)          # delivered one frame later
+    assert [round(stamp_s(i), 9) for i in probe.images[:3]] == [0.0, 0.1, 0.2]
+    for truth in probe.truth[:150]:
+        t = stamp_s(truth)
+        yaw = 0.01 * math.sin(math.pi * t)
+        pan_camera, pan_joint, pan_base, tilt_camera, tilt_joint, tilt_base = truth.position
+        assert pan_base == pytest.approx(yaw, abs=1e-9)                    # quintic interpolation
+        assert tilt_base == pytest.approx(0.15 * yaw, abs=1e-9)            # c_d
+        assert pan_camera == pan_base + pan_joint and pan_joint == 0.0
+        assert tilt_camera == tilt_base + tilt_joint
+        assert truth.velocity[2] == pytest.approx(0.01 * math.pi * math.cos(math.pi * t), abs=1e-7)
+    assert node.counters.lockstep_misses == {'image': 0, 'joint_states': 0}
+    assert node.counters.base_motion_misses == 0
+
+
+def run_lockstep(executor, add, name, frames=25):
+    node = add(hardware(sim_time=True, lockstep=True, lockstep_joint_states=True, lockstep_timeout_s=60.0,
+                        seed=5))
+    probe = add(Probe(name))
+
+    def control(msg):      # P control on the disc's column/row: centroid of the dark pixels
+        image = np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width)
+        rows, cols = np.nonzero(image < 128)
+        yaw, pitch = (cols.mean() - 319.5) / 800.0, (rows.mean() - 239.5) / 800.0
+        probe.send([-2.0 * yaw / 2132.0, 2.0 * pitch / 79100.0])
+        probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='image'))
+
+    def joint_ack(msg):    # an inner loop acking each joint-state sample
+        probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='joint_states'))
+
+    probe.on_image = control
+    probe.create_subscription(JointState, '/pantilt/joint_states', joint_ack, RELIABLE)
+    assert start(node) == ''
+    probe.base.publish(base_motion_message())
+    spin_until(executor, lambda: len(probe.images) >= frames)
+    node.trigger_deactivate()
+    truth = [(round(stamp_s(m) * 1e9), tuple(m.position), tuple(m.velocity)) for m in probe.truth]
+    misses = dict(node.counters.lockstep_misses)
+    executor.remove_node(probe)
+    probe.destroy_node()
+    node.trigger_cleanup()
+    return truth, misses
+
+
+def test_two_lockstep_runs_give_the_same_trajectory(ros):
+    executor, add = ros
+    first, misses_1 = run_lockstep(executor, add, 'controller_a')
+    second, misses_2 = run_lockstep(executor, add, 'controller_b')
+    n = min(len(first), len(second))
+    assert n >= 240                                           # 2.4 s of sim time at 100 Hz
+    assert first[:n] == second[:n]
+    assert misses_1 == misses_2 == {'image': 0, 'joint_states': 0}
+    joint = np.array([p[1] for _, p, _ in first[:n]])
+    assert np.abs(joint).max() > 1e-4                        # the controller did move the joints
