@@ -130,6 +130,10 @@ class PanTiltPlant:
             b[2:4, :] = p.acceleration_matrix
         self._a, self._b = a, b
         self._cache: dict[float, _Discretisation] = {}
+        self._full_scale = tuple(float(v) for v in p.torque_full_scale)
+        quantised = p.dac_bits > 0 and all(math.isfinite(v) for v in self._full_scale)
+        self._lsb = tuple(2.0 * v / 2**p.dac_bits for v in self._full_scale) if quantised else None
+        self._code_min, self._code_max = -(2 ** (p.dac_bits - 1)), 2 ** (p.dac_bits - 1) - 1
         self._rng = np.random.default_rng(self.seed)
         self.reset()
 
@@ -165,14 +169,35 @@ class PanTiltPlant:
     def set_torque_command(self, torque: ArrayLike) -> None:
         """Command a torque [pan, tilt] (N·m), held until the next command (zero-order hold).
 
+        The same D/A model as :meth:`quantise_torque`, on two scalars (this runs at every joint-state
+        sample of a simulation, where numpy's per-call overhead on two elements dominates).
+
         Raises:
             PlantError: the command is not two finite numbers (the hardware layer drops such commands
                 before they get here).
         """
-        request = np.asarray(torque, dtype=float)
-        if request.shape != (N_AXES,) or not np.all(np.isfinite(request)):
+        try:
+            if len(torque) != N_AXES:  # type: ignore[arg-type]
+                raise TypeError
+            request = (float(torque[0]), float(torque[1]))  # type: ignore[index]
+        except (TypeError, ValueError):
+            raise PlantError(f'torque command: two finite values expected, got {torque!r}') from None
+        if not (math.isfinite(request[0]) and math.isfinite(request[1])):
             raise PlantError(f'torque command: two finite values expected, got {torque!r}')
-        self._command, self.dac_saturated = self.quantise_torque(request)
+        out = [0.0, 0.0]
+        saturated = [False, False]
+        for k in range(N_AXES):
+            value = request[k]
+            full_scale = self._full_scale[k]
+            saturated[k] = abs(value) > full_scale
+            if self._lsb is None:
+                out[k] = min(max(value, -full_scale), full_scale)
+            else:
+                lsb = self._lsb[k]
+                code = min(max(round(value / lsb), self._code_min), self._code_max)
+                out[k] = code * lsb
+        self._command = np.array(out)
+        self.dac_saturated = np.array(saturated)
 
     # -- integration --------------------------------------------------------------------------------
     def _discretisation(self, dt: float) -> _Discretisation:
@@ -198,8 +223,8 @@ class PanTiltPlant:
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise PlantError(f'advance: positive finite dt expected, got {dt!r}')
-        disc = self._discretisation(dt)
-        self._z = disc.ad @ self._z + disc.bd @ self._command
+        disc = self._cache.get(round(dt, 12)) or self._discretisation(dt)
+        self._z = disc.ad.dot(self._z) + disc.bd.dot(self._command)
         self.time += dt
 
     # -- state --------------------------------------------------------------------------------------

@@ -130,3 +130,16 @@ def test_malformed_commands_are_refused(command):
 def test_invalid_step_is_refused(dt):
     with pytest.raises(PlantError):
         PanTiltPlant().advance(dt)
+
+
+@pytest.mark.parametrize('params', [RigParameters(), RigParameters(dac_bits=0), RigParameters(dac_bits=3)])
+def test_scalar_command_path_equals_the_array_dac_model(params):
+    plant = PanTiltPlant(params)
+    rng = np.random.default_rng(7)
+    for scale in (1e-5, 1e-3, 3e-2):
+        for _ in range(200):
+            request = rng.normal(0.0, scale, 2)
+            plant.set_torque_command(request)
+            out, saturated = plant.quantise_torque(request)
+            np.testing.assert_array_equal(plant.torque_command, out)
+            np.testing.assert_array_equal(plant.dac_saturated, saturated)
