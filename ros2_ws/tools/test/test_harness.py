@@ -109,3 +109,21 @@ def test_divergence_stops_the_run():
 def test_invalid_config_is_refused(kwargs):
     with pytest.raises(ValueError):
         LoopConfig(**kwargs)
+
+
+def test_a_delivery_precedes_the_joint_state_sample_of_the_same_instant_all_run_long():
+    recorder = Recorder()
+    simulate(LoopConfig(render=False, off_s=0.0, on_s=80.0), Tone(), recorder)
+    calls = recorder.calls[1:]
+    late = []
+    for i, (kind, args) in enumerate(calls):
+        if kind != 'update':
+            continue
+        delivered = args[0] + 0.1
+        following = calls[i + 1]
+        preceding = calls[i - 1]
+        # the sample of the delivery instant comes right after the update, not before it
+        if not (following[0] == 'inner' and following[1] == pytest.approx(delivered, abs=1e-9)):
+            late.append(args[0])
+        assert not (preceding[0] == 'inner' and preceding[1] == pytest.approx(delivered, abs=1e-9))
+    assert late == []

@@ -199,9 +199,14 @@ def simulate(
     n_frames = math.floor(config.duration_s / frame_period + 1e-9) + 1
     js_times = np.arange(n_js) * js_period
     exposure_times = np.arange(n_frames) * frame_period
+    # Events are ordered on integer nanosecond ticks computed from their indices, so that instants that
+    # coincide nominally (a delivery and a joint-state sample) coincide exactly, whatever the float sums.
+    js_ticks = [round(j * 1e9 / config.joint_state_rate_hz) for j in range(n_js)]
+    exposure_ticks = [round(k * 1e9 / config.frame_rate_hz) for k in range(n_frames)]
+    delivery_ticks = [round((k + config.delay_frames) * 1e9 / config.frame_rate_hz) for k in range(n_frames)]
+    on_tick = round(config.off_s * 1e9)
     theta_js = base_angles(config, base_motion, js_times).T
     theta_exposure = base_angles(config, base_motion, exposure_times).T
-    delay = config.delay_frames * frame_period
     control_on_s = config.off_s
 
     camera_angle = np.full((n_js, 2), np.nan)
@@ -218,27 +223,28 @@ def simulate(
     pending: deque[tuple[float, float, np.ndarray, np.ndarray, bool]] = deque()
     active = False
     diverged_at: float | None = None
-    t_now = 0.0
+    tick_now = 0
     i_js = 0
     i_exp = 0
 
-    def advance_to(t: float) -> None:
-        nonlocal t_now
-        if t > t_now + 1e-12:
-            plant.advance(t - t_now)
-        t_now = max(t_now, t)
+    def advance_to(tick: int) -> None:
+        nonlocal tick_now
+        if tick > tick_now:
+            plant.advance((tick - tick_now) * 1e-9)
+            tick_now = tick
 
     def apply(torque: np.ndarray) -> None:
         plant.set_torque_command(torque)
 
     while i_js < n_js:
-        t_js = js_times[i_js]
-        t_exp = exposure_times[i_exp] if i_exp < n_frames else math.inf
-        t_del = pending[0][0] if pending else math.inf
-        t_next = min(t_js, t_exp, t_del)
-        advance_to(t_next)
+        tick_js = js_ticks[i_js]
+        tick_exp = exposure_ticks[i_exp] if i_exp < n_frames else math.inf
+        tick_del = pending[0][0] if pending else math.inf
+        tick_next = min(tick_js, tick_exp, tick_del)
+        advance_to(tick_next)
 
-        if t_exp == t_next:  # exposure: the camera sees the attitude now
+        if tick_exp == tick_next:  # exposure: the camera sees the attitude now
+            t_exp = exposure_times[i_exp]
             x = theta_exposure[i_exp] + plant.joint_angle
             q_meas, _ = plant.measure_joints()
             visible = not _in_windows(t_exp, config.occlusions)
@@ -250,16 +256,16 @@ def simulate(
             else:
                 found = visible
                 error = x + rng.normal(0.0, config.angle_noise_rad, 2) if found else nan2.copy()
-            pending.append((t_exp + delay, t_exp, error, q_meas, found))
+            pending.append((delivery_ticks[i_exp], t_exp, error, q_meas, found))
             i_exp += 1
             continue
 
-        if t_del == t_next:  # delivery: the controller runs on the frame
+        if tick_del == tick_next:  # delivery: the controller runs on the frame
             _, stamp, error, q_meas, found = pending.popleft()
             frame_t.append(stamp)
             errors.append(error)
             founds.append(found)
-            if not active and controller is not None and t_del >= control_on_s - 1e-9:
+            if not active and controller is not None and tick_del >= on_tick:
                 controller.reset()
                 active = True
             if active:
@@ -273,7 +279,8 @@ def simulate(
             continue
 
         # joint-state sample: the RVDTs are read, the inner loop answers
-        if not active and controller is not None and t_js >= control_on_s - 1e-9:
+        t_js = js_times[i_js]
+        if not active and controller is not None and tick_js >= on_tick:
             controller.reset()
             active = True
         if active:
