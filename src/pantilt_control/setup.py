@@ -19,11 +19,16 @@ setup(
     zip_safe=True,
     maintainer='pantilt maintainers',
     maintainer_email='maintainers@pantilt.dev',
-    description='Adaptive sliding control (eqs. 6-25) and feedback AVC with filtered-x LMS (eqs. 26-27) for the pan/tilt platform.',
+    description=(
+        'Adaptive sliding control (eqs. 6-25) and feedback AVC with filtered-x LMS (eqs. 26-27) '
+        'for the pan/tilt platform.'
+    ),
     license='Apache-2.0',
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'controller = pantilt_control.controller_node:main',
+            'identify = pantilt_control.identify_node:main',
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""Adaptive sliding control (eqs. 6-25) and feedback AVC with filtered-x LMS (eqs. 26-27) for the pan/tilt platform."""
+"""Adaptive sliding control (eqs. 6-25) and feedback AVC with filtered-x LMS (eqs. 26-27)."""

@@ -1,0 +1,520 @@
+"""The ``controller`` node: ASC (eqs. 6–25) or feedback AVC with FxLMS (eqs. 26–27) on the vision error.
+
+Inputs ``/vision/target_angles`` (x = y = NaN: target lost at that stamp), ``/vision/target_found`` and
+``/pantilt/joint_states`` (buffered; the joint angle is interpolated at each image stamp). The control law
+runs once per vision sample on the sample's own capture stamp. ``/pantilt/effort_command`` ([pan, tilt] N·m)
+is published after each vision sample and after each joint-state sample (the AVC's inner position loop;
+the ASC's held torque, which keeps the hardware watchdog fed), followed by the lock-step ack
+``/control/processed``. Estimates on ``/control/{m_hat,d_hat,s,u}``, health on ``/diagnostics``.
+
+Safety: while the target is lost or an input is stale (older than ``input_timeout_s``), adaptation is frozen
+and the output is safe: zero torque for the ASC, the inner loop holding the last joint angle for the AVC;
+with stale joint states (no feedback to hold with) both put out zero torque. Non-finite messages are
+dropped and counted. ``controller`` can be switched at run time (the new law starts from its reset state;
+the AVC starts by holding the current joint angle, so no torque step), ``~/enable`` turns control on/off.
+"""
+
+from __future__ import annotations
+
+import array
+import os
+import re
+import sys
+import time
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray, Header
+from std_srvs.srv import SetBool
+
+from pantilt_control.asc import ASC_PRESETS, AdaptiveSlidingController, AscParameters
+from pantilt_control.fxlms import AVC_PRESETS, AvcParameters, FeedbackAvc
+from pantilt_control.inner_loop import InnerLoopParameters
+from pantilt_control.safety import InputCheck, JointStateBuffer, classify_angles, is_stale
+from pantilt_control.sysid import SysIdError, load_secondary_path
+
+CONTROLLERS = ('asc', 'avc', 'off')
+JOINT_NAMES = ('pan', 'tilt')
+ESTIMATE_TOPICS = ('m_hat', 'd_hat', 's', 'u')
+
+#: Ranges of the numeric fields, (low, high); fields not listed get [0, 1e12].
+_RANGES: dict[str, tuple[float, float]] = {
+    'avc.step_size': (0.0, 1e6), 'avc.leakage': (0.0, 0.999), 'avc.taps': (1, 4096),
+    'avc.tap_spacing': (0, 1000), 'avc.baseline_frames': (1, 100000), 'avc.saturation_frames': (1, 100000),
+    'inner.coupling_nominal': (-0.99, 0.99), 'asc.n_terms': (1, 1001), 'asc.tone_slots': (1, 64),
+    'asc.dac_bits': (0, 32),
+}
+
+
+class ControllerConfigError(ValueError):
+    """Parameters the node cannot run with (the message is the reason)."""
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The ``Attributes:`` entries of a dataclass's Google-style docstring, by field name."""
+    doc = cls.__doc__ or ''
+    out: dict[str, str] = {}
+    if 'Attributes:' not in doc:
+        return out
+    body = doc.split('Attributes:', 1)[1]
+    current = None
+    for line in body.splitlines():
+        match = re.match(r'^\s{4,8}(\w+): (.*)$', line)
+        if match and match.group(1) in {f.name for f in fields(cls)}:
+            current = match.group(1)
+            out[current] = match.group(2).strip()
+        elif current and line.strip():
+            out[current] += ' ' + line.strip()
+        elif not line.strip() and current:
+            continue
+    return out
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _resolve_model_file(name: str) -> Path:
+    """A model file path: as given, or under $PANTILT_WS/config, or the package's share/config."""
+    path = Path(os.path.expandvars(os.path.expanduser(name)))
+    if path.is_absolute() or path.is_file():
+        return path
+    candidates = []
+    ws = os.environ.get('PANTILT_WS')
+    if ws:
+        candidates.append(Path(ws) / 'config' / path)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory('pantilt_control')) / 'config' / path)
+    except Exception:
+        pass
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    return path
+
+
+class ControllerNode(Node):
+    """ROS façade over the ASC and the feedback AVC (see the module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare the parameters, build the control law, create the interfaces.
+
+        Raises:
+            ControllerConfigError: invalid parameters at start (the reason is the message).
+        """
+        super().__init__('controller', **kwargs)
+        self._declare_parameters()
+        values = self._current_values()
+        self._law_kind, self._law, self._model_path = self._build(values)   # may raise
+        self._apply_values(values)
+
+        self._buffer = JointStateBuffer(horizon_s=2.0)
+        self._found_flag: bool | None = None
+        self._last_image_t: float | None = None
+        self._vision_receipt: float | None = None
+        self._js_receipt: float | None = None
+        self._last_q: np.ndarray | None = None
+        self._holding = False
+        self._torque = np.zeros(2)
+        self._state = 'waiting'
+        self._counts = {name: 0 for name in (
+            'images', 'joint_states', 'dropped_angles', 'dropped_joint_states', 'out_of_order_angles',
+            'out_of_order_joint_states', 'lost_frames', 'stale_vision', 'stale_joint_states', 'switches')}
+        self._compute = {'sum': 0.0, 'max': 0.0, 'n': 0}
+        self._rate_mark = (time.monotonic(), 0, 0)
+
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._pub_effort = self.create_publisher(Float64MultiArray, '/pantilt/effort_command', qos)
+        self._pub_processed = self.create_publisher(Header, '/control/processed', qos)
+        self._pub_estimates = {
+            name: self.create_publisher(Float64MultiArray, f'/control/{name}', QoSProfile(depth=10))
+            for name in ESTIMATE_TOPICS
+        }
+        self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QoSProfile(depth=10))
+        self.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, qos)
+        self.create_subscription(Bool, '/vision/target_found', self._on_found, qos)
+        self.create_subscription(JointState, '/pantilt/joint_states', self._on_joint_states, qos)
+        self.create_service(SetBool, '~/enable', self._on_enable)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._parameters_set)
+        self.create_timer(1.0 / self._diag_rate, self._on_diagnostics_timer)
+        self.get_logger().info(
+            f'controller={self._law_kind} preset={self._preset} enabled={self._enabled}'
+            + (f' model_file={self._model_path}' if self._model_path else ''))
+
+    # -- parameters ---------------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False) -> None:
+        descriptor = ParameterDescriptor(description=description, read_only=read_only)
+        low, high = _RANGES.get(name, (0.0, 1e12))
+        if isinstance(default, bool) or isinstance(default, str | list | tuple):
+            pass
+        elif isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+        elif isinstance(default, float):
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(high))]
+        self.declare_parameter(name, _plain(default), descriptor)
+        self._names.append(name)
+
+    def _declare_parameters(self) -> None:
+        self._names: list[str] = []
+        self._declare('controller', 'asc', 'control law: asc (adaptive sliding control, eqs. 6-25), avc '
+                      '(feedback AVC with FxLMS, eqs. 26-27) or off (zero torque); switchable at run time')
+        self._declare('preset', 'default', 'parameter preset the asc.* / avc.* defaults come from: '
+                      f'ASC {sorted(ASC_PRESETS)}, AVC {sorted(AVC_PRESETS)} (a name the other law lacks '
+                      'gives that law its default)', read_only=True)
+        preset = str(self.get_parameter('preset').value)
+        if preset not in ASC_PRESETS and preset not in AVC_PRESETS:
+            raise ControllerConfigError(
+                f'preset: {preset!r} is neither an ASC preset {sorted(ASC_PRESETS)} nor an AVC preset '
+                f'{sorted(AVC_PRESETS)}')
+        self._preset = preset
+        self._declare('enabled', True, 'control on (false: zero torque, the law is reset when it turns on)')
+        self._declare('model_file', 'avc_secondary_path_10hz.yaml',
+                      'AVC secondary-path model (YAML of pantilt identify); relative names are looked up in '
+                      '$PANTILT_WS/config and the package share/config; must match frame_rate_hz')
+        self._declare('frame_rate_hz', 10.0, 'expected vision frame rate, Hz (the AVC model must have been '
+                      'identified at this rate)')
+        self._declare('image_sign', [1.0, -1.0], 'x̃_k = image_sign_k · image angle_k, maps eq. 5 angles to '
+                      'camera pointing errors [pan, tilt] (each ±1; docs/architecture.md)')
+        self._declare('input_timeout_s', 0.5, 'an input (vision, joint states) older than this is stale: '
+                      'adaptation frozen, output safe, s')
+        self._declare('diagnostics_rate_hz', 1.0, '/diagnostics publishing rate, Hz', read_only=True)
+        asc_base = ASC_PRESETS.get(preset, ASC_PRESETS['default'])
+        docs = field_docs(AscParameters)
+        for f in fields(AscParameters):
+            self._declare(f'asc.{f.name}', getattr(asc_base, f.name), 'ASC: ' + docs.get(f.name, f.name))
+        avc_base = AVC_PRESETS.get(preset, AVC_PRESETS['default'])
+        docs = field_docs(AvcParameters)
+        for f in fields(AvcParameters):
+            self._declare(f'avc.{f.name}', getattr(avc_base, f.name), 'AVC: ' + docs.get(f.name, f.name))
+        docs = field_docs(InnerLoopParameters)
+        inner = InnerLoopParameters()
+        for f in fields(InnerLoopParameters):
+            self._declare(f'inner.{f.name}', getattr(inner, f.name),
+                          'AVC inner position loop: ' + docs.get(f.name, f.name))
+
+    def _current_values(self) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value for name in self._names}
+
+    @staticmethod
+    def _group(values: dict[str, Any], prefix: str) -> dict[str, Any]:
+        out = {}
+        for name, value in values.items():
+            if name.startswith(prefix):
+                is_array = isinstance(value, list | tuple | array.array)
+                out[name[len(prefix):]] = tuple(value) if is_array else value
+        return out
+
+    def _build(self, values: dict[str, Any]) -> tuple[str, Any, Path | None]:
+        """The law for ``values`` (all parameters), or ControllerConfigError with the reason."""
+        kind = values['controller']
+        if kind not in CONTROLLERS:
+            raise ControllerConfigError(f'controller: one of {CONTROLLERS} expected, got {kind!r}')
+        sign = list(values['image_sign'])
+        if len(sign) != 2 or any(abs(float(s)) != 1.0 for s in sign):
+            raise ControllerConfigError(f'image_sign: two values of ±1 expected, got {sign!r}')
+        if not (values['input_timeout_s'] > 0.0):
+            raise ControllerConfigError(f'input_timeout_s: > 0 expected, got {values["input_timeout_s"]!r}')
+        if not (values['frame_rate_hz'] > 0.0):
+            raise ControllerConfigError(f'frame_rate_hz: > 0 expected, got {values["frame_rate_hz"]!r}')
+        try:
+            asc = AscParameters.from_mapping(self._group(values, 'asc.'))
+        except (ValueError, TypeError) as exc:
+            raise ControllerConfigError(f'asc: {exc}') from exc
+        try:
+            avc = AvcParameters(**self._group(values, 'avc.'))
+            inner = InnerLoopParameters(**self._group(values, 'inner.'))
+        except (ValueError, TypeError) as exc:
+            raise ControllerConfigError(f'avc: {exc}') from exc
+        if kind == 'asc':
+            return kind, AdaptiveSlidingController(asc), None
+        if kind == 'off':
+            return kind, None, None
+        path = _resolve_model_file(str(values['model_file']))
+        try:
+            models = load_secondary_path(path, sample_rate_hz=float(values['frame_rate_hz']))
+            law = FeedbackAvc(avc, models, inner)
+        except (SysIdError, ValueError) as exc:
+            raise ControllerConfigError(f'model_file: {exc}') from exc
+        return kind, law, path
+
+    def _apply_values(self, values: dict[str, Any]) -> None:
+        self._enabled = bool(values['enabled'])
+        self._sign = np.asarray(values['image_sign'], dtype=float)
+        self._timeout = float(values['input_timeout_s'])
+        self._diag_rate = float(values['diagnostics_rate_hz'])
+
+    def _validate_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        values = self._current_values()
+        for p in params:
+            if p.name not in values:
+                continue
+            values[p.name] = p.value
+        try:
+            self._pending_build = self._build(values)
+        except ControllerConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _parameters_set(self, params: list[Parameter]) -> None:
+        names = {p.name for p in params}
+        values = self._current_values()
+        was_enabled = self._enabled
+        self._apply_values(values)
+        if names - {'enabled', 'image_sign', 'input_timeout_s'}:
+            kind, law, path = self._pending_build
+            if kind != self._law_kind:
+                self._counts['switches'] += 1
+            self._law_kind, self._law, self._model_path = kind, law, path
+            self._start_law()
+            self.get_logger().info(f'controller={kind} (re)started: {sorted(names)} changed')
+        elif self._enabled and not was_enabled:
+            self._start_law()
+        if 'enabled' in names:
+            self.get_logger().info(f'control {"enabled" if self._enabled else "disabled"}')
+
+    def _start_law(self) -> None:
+        """Reset the law; the AVC starts by holding the current joint angle (bumpless)."""
+        if self._law is None:
+            return
+        self._law.reset()
+        self._holding = False
+        if isinstance(self._law, FeedbackAvc):
+            latest = self._buffer.latest
+            if latest is not None:
+                self._law.inner.command(latest.angle, latest.rate, latest.t)
+                self._law.hold(latest.angle)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        result = self.set_parameters([Parameter('enabled', Parameter.Type.BOOL, bool(request.data))])[0]
+        response.success = result.successful
+        response.message = ('control enabled' if request.data else 'control disabled') if result.successful \
+            else result.reason
+        return response
+
+    # -- inputs -------------------------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    @staticmethod
+    def _stamp(header: Header) -> float:
+        return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+    def _on_found(self, msg: Bool) -> None:
+        self._found_flag = bool(msg.data)
+
+    def _on_angles(self, msg: Vector3Stamped) -> None:
+        self._counts['images'] += 1
+        t_img = self._stamp(msg.header)
+        check = classify_angles(msg.vector.x, msg.vector.y)
+        if check is InputCheck.MALFORMED:
+            self._counts['dropped_angles'] += 1
+            self._publish_command(self._torque, msg.header, 'image')
+            return
+        if self._last_image_t is not None and t_img <= self._last_image_t:
+            self._counts['out_of_order_angles'] += 1
+            self._publish_command(self._torque, msg.header, 'image')
+            return
+        self._last_image_t = t_img
+        self._vision_receipt = self._now()
+        found = check is InputCheck.VALID and self._found_flag is not False
+        if not found:
+            self._counts['lost_frames'] += 1
+        if self._law is None or not self._enabled:
+            self._state = 'off' if self._law is None else 'disabled'
+            self._publish_command(np.zeros(2), msg.header, 'image')
+            return
+        if is_stale(self._js_receipt, self._now(), self._timeout):
+            self._state = 'joint_states_stale'
+            self._publish_command(np.zeros(2), msg.header, 'image')
+            return
+        q = self._buffer.angle_at(t_img)
+        q = np.full(2, np.nan) if q is None else q
+        error = self._sign * np.array([msg.vector.x, msg.vector.y]) if found else np.full(2, np.nan)
+        start = time.perf_counter()
+        torque = np.asarray(self._law.update(t_img, error, q, found), dtype=float)
+        elapsed = time.perf_counter() - start
+        self._compute['sum'] += elapsed
+        self._compute['n'] += 1
+        self._compute['max'] = max(self._compute['max'], elapsed)
+        self._holding = False
+        self._state = 'running' if found else 'target_lost'
+        if self._diverged():
+            self._state = 'diverged'
+        if not np.all(np.isfinite(torque)):
+            torque = np.zeros(2)
+        for name in ESTIMATE_TOPICS:
+            value = self._law.estimates.get(name)
+            if value is not None:
+                self._pub_estimates[name].publish(Float64MultiArray(data=[float(v) for v in value]))
+        self._publish_command(torque, msg.header, 'image')
+
+    def _joint_indices(self, msg: JointState) -> tuple[int, int] | None:
+        if all(name in msg.name for name in JOINT_NAMES):
+            return msg.name.index('pan'), msg.name.index('tilt')
+        if not msg.name and len(msg.position) >= 2:
+            return 0, 1
+        return None
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self._counts['joint_states'] += 1
+        idx = self._joint_indices(msg)
+        ok = idx is not None and len(msg.position) > max(idx)
+        if ok:
+            q = np.array([msg.position[idx[0]], msg.position[idx[1]]], dtype=float)
+            if len(msg.velocity) > max(idx):
+                qd = np.array([msg.velocity[idx[0]], msg.velocity[idx[1]]], dtype=float)
+            else:
+                qd = self._rate_from_buffer(self._stamp(msg.header), q)
+            ok = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
+        if not ok:
+            self._counts['dropped_joint_states'] += 1
+            self._publish_command(self._torque, msg.header, 'joint_states')
+            return
+        t_js = self._stamp(msg.header)
+        if not self._buffer.add(t_js, q, qd):
+            self._counts['out_of_order_joint_states'] += 1
+            self._publish_command(self._torque, msg.header, 'joint_states')
+            return
+        self._js_receipt = self._now()
+        self._last_q = q
+        if self._law is None or not self._enabled:
+            self._publish_command(np.zeros(2), msg.header, 'joint_states')
+            return
+        if is_stale(self._vision_receipt, self._now(), self._timeout):
+            if self._vision_receipt is not None:
+                self._state = 'vision_stale'
+            torque = self._safe_output(t_js, q, qd)
+        else:
+            torque = np.asarray(self._law.inner_command(t_js, q, qd), dtype=float)
+        if not np.all(np.isfinite(torque)):
+            torque = np.zeros(2)
+        self._publish_command(torque, msg.header, 'joint_states')
+
+    def _rate_from_buffer(self, t: float, q: np.ndarray) -> np.ndarray:
+        latest = self._buffer.latest
+        if latest is None or t <= latest.t:
+            return np.zeros(2)
+        return (q - latest.angle) / (t - latest.t)
+
+    def _safe_output(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Vision stale: ASC zero torque; AVC holds the joint angle (adaptation frozen: no update runs)."""
+        if not self._holding:
+            if self._vision_receipt is not None:   # not counted before the first frame
+                self._counts['stale_vision'] += 1
+            if isinstance(self._law, FeedbackAvc):
+                self._law.hold(q)
+            self._holding = True
+        if isinstance(self._law, FeedbackAvc):
+            return np.asarray(self._law.inner_command(t, q, qd), dtype=float)
+        return np.zeros(2)
+
+    def _diverged(self) -> bool:
+        return bool(getattr(self._law, 'diverged', False))
+
+    # -- outputs ------------------------------------------------------------------------------------
+    def _publish_command(self, torque: np.ndarray, header: Header, frame_id: str) -> None:
+        self._torque = np.asarray(torque, dtype=float)
+        self._pub_effort.publish(Float64MultiArray(data=[float(v) for v in self._torque]))
+        ack = Header()
+        ack.stamp = header.stamp
+        ack.frame_id = frame_id
+        self._pub_processed.publish(ack)
+
+    def diagnostics(self) -> DiagnosticStatus:
+        """The node's status now (also published on /diagnostics)."""
+        now_wall = time.monotonic()
+        mark_t, mark_images, mark_js = self._rate_mark
+        span = max(now_wall - mark_t, 1e-9)
+        vision_rate = (self._counts['images'] - mark_images) / span
+        js_rate = (self._counts['joint_states'] - mark_js) / span
+        self._rate_mark = (now_wall, self._counts['images'], self._counts['joint_states'])
+        now = self._now()
+        if self._law is not None and self._enabled:
+            if is_stale(self._js_receipt, now, self._timeout) and self._js_receipt is not None:
+                self._state = 'joint_states_stale'
+            elif is_stale(self._vision_receipt, now, self._timeout) and self._vision_receipt is not None:
+                self._state = 'vision_stale'
+        saturation = int(getattr(self._law, 'saturation_count', 0) or 0)
+        n = self._compute['n']
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: control law'
+        status.hardware_id = 'pantilt'
+        bad = self._state in ('diverged', 'joint_states_stale', 'vision_stale')
+        status.level = DiagnosticStatus.ERROR if self._state == 'diverged' else (
+            DiagnosticStatus.WARN if bad or self._state == 'target_lost' else DiagnosticStatus.OK)
+        status.message = self._state
+        values = {
+            'controller': self._law_kind, 'preset': self._preset, 'enabled': self._enabled,
+            'state': self._state,
+            'vision_rate_hz': round(vision_rate, 2), 'joint_state_rate_hz': round(js_rate, 2),
+            'compute_time_mean_ms': round(1e3 * self._compute['sum'] / n, 4) if n else 0.0,
+            'compute_time_max_ms': round(1e3 * self._compute['max'], 4), 'saturation_count': saturation,
+            'diverged': self._diverged(),
+            **self._counts,
+        }
+        reasons = getattr(self._law, 'divergence_reasons', None)
+        if reasons and any(reasons):
+            values['divergence'] = '; '.join(r for r in reasons if r)
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        return status
+
+    def _on_diagnostics_timer(self) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [self.diagnostics()]
+        self._pub_diag.publish(msg)
+
+    @property
+    def state(self) -> str:
+        """running, target_lost, vision_stale, joint_states_stale, diverged, disabled, off or waiting."""
+        return self._state
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """The counters of /diagnostics."""
+        return dict(self._counts)
+
+    @property
+    def law(self) -> Any:
+        """The control law object in use (None for 'off')."""
+        return self._law
+
+
+def main(args: list[str] | None = None) -> None:
+    """Run the node; invalid parameters at start: log the reason and exit 1."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = ControllerNode()
+        rclpy.spin(node)
+    except ControllerConfigError as exc:
+        rclpy.logging.get_logger('controller').error(f'invalid parameters: {exc}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,362 @@
+"""The controller node in one process: interfaces, safety, switching, parameters, lock-step ack.
+
+Time is simulated (use_sim_time and a /clock publisher of the test), so staleness is exact; the executor is
+spun until the awaited message has arrived, never for a fixed time.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64MultiArray, Header
+from std_srvs.srv import SetBool
+
+from pantilt_control.controller_node import ControllerConfigError, ControllerNode, main
+from pantilt_control.fxlms import FeedbackAvc
+from pantilt_control.sysid import ArxModel, save_secondary_path
+
+QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _stamp(t: float) -> Time:
+    sec = math.floor(t)
+    return Time(sec=sec, nanosec=round((t - sec) * 1e9))
+
+
+@pytest.fixture
+def model_file(tmp_path):
+    model = ArxModel(10.0, a=(-0.3,), b=(0.5, 0.2), delay=2, fit_percent=99.0)
+    return str(save_secondary_path(tmp_path / 'path.yaml', [model, model]))
+
+
+@pytest.fixture
+def context():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+class Rig:
+    """The rest of the graph: clock, hardware and tracker publishers, command and ack subscribers."""
+
+    def __init__(self, context, node: ControllerNode) -> None:
+        self.ctx = context
+        self.node = node
+        self.peer = rclpy.create_node('test_rig', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.executor.add_node(self.peer)
+        p = self.peer
+        self.clock = p.create_publisher(Clock, '/clock', QOS)
+        self.js = p.create_publisher(JointState, '/pantilt/joint_states', QOS)
+        self.angles = p.create_publisher(Vector3Stamped, '/vision/target_angles', QOS)
+        self.found = p.create_publisher(Bool, '/vision/target_found', QOS)
+        self.efforts: list[np.ndarray] = []
+        self.acks: list[tuple[str, float]] = []
+        self.u: list[np.ndarray] = []
+        p.create_subscription(Float64MultiArray, '/pantilt/effort_command',
+                              lambda m: self.efforts.append(np.array(m.data)), QOS)
+        p.create_subscription(Header, '/control/processed',
+                              lambda m: self.acks.append((m.frame_id, m.stamp.sec + m.stamp.nanosec * 1e-9)),
+                              QOS)
+        p.create_subscription(Float64MultiArray, '/control/u', lambda m: self.u.append(np.array(m.data)), QOS)
+        self.enable = p.create_client(SetBool, '/controller/enable')
+        self.wait(lambda: all(pub.get_subscription_count() >= 1 for pub in (self.js, self.angles, self.found))
+                  and node._pub_effort.get_subscription_count() >= 1
+                  and node._pub_processed.get_subscription_count() >= 1, 'discovery')
+
+    def wait(self, condition, what: str, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def set_time(self, t: float) -> None:
+        self.clock.publish(Clock(clock=_stamp(t)))
+        target = round(t * 1e9)
+        self.wait(lambda: self.node.get_clock().now().nanoseconds == target, f'clock {t}')
+
+    def joint_state(self, t: float, q=(0.0, 0.0), qd=(0.0, 0.0)) -> np.ndarray:
+        msg = JointState(name=['pan', 'tilt'], position=[float(v) for v in q],
+                         velocity=[float(v) for v in qd])
+        msg.header.stamp = _stamp(t)
+        n = len(self.acks)
+        self.js.publish(msg)
+        self.wait(lambda: len(self.acks) > n, f'ack of joint state {t}')
+        assert self.acks[-1] == ('joint_states', pytest.approx(t))
+        return self.efforts[-1]
+
+    def frame(self, t: float, x: float, y: float, found: bool = True) -> np.ndarray:
+        self.found.publish(Bool(data=found))
+        self.wait(lambda: self.node._found_flag is found, 'target_found')
+        msg = Vector3Stamped()
+        msg.header.stamp = _stamp(t)
+        msg.vector.x, msg.vector.y = x, y
+        n = len(self.acks)
+        self.angles.publish(msg)
+        self.wait(lambda: len(self.acks) > n, f'ack of frame {t}')
+        assert self.acks[-1] == ('image', pytest.approx(t))
+        return self.efforts[-1]
+
+    def step(self, t: float, q=(0.0, 0.0), error=(0.01, 0.01), found: bool = True) -> np.ndarray:
+        """One 10 Hz frame: clock, ten joint states (100 Hz), then the frame captured at t."""
+        for i in range(10):
+            ti = t - 0.1 + 0.01 * (i + 1)
+            self.set_time(ti)
+            self.joint_state(ti, q)
+        # image angles: x̃ = image_sign·angle with image_sign [1, −1]
+        x, y = (error[0], -error[1]) if found else (math.nan, math.nan)
+        return self.frame(t, x, y, found)
+
+    def set(self, **params) -> list:
+        return self.node.set_parameters([Parameter(k, value=v) for k, v in params.items()])
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.executor.remove_node(self.peer)
+        self.peer.destroy_node()
+        self.node.destroy_node()
+        self.executor.shutdown()
+
+
+@pytest.fixture
+def make_rig(context, model_file):
+    rigs = []
+
+    def make(**params) -> Rig:
+        overrides = {'use_sim_time': True, 'model_file': model_file, 'input_timeout_s': 0.5, **params}
+        node = ControllerNode(context=context,
+                              parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+        rig = Rig(context, node)
+        rigs.append(rig)
+        rig.set_time(0.0)
+        return rig
+
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+def test_lock_step_ack_follows_the_command(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    order: list[str] = []
+    effort_publish = rig.node._pub_effort.publish
+    ack_publish = rig.node._pub_processed.publish
+    rig.node._pub_effort.publish = lambda m: (order.append('effort'), effort_publish(m))
+    rig.node._pub_processed.publish = lambda m: (order.append(f'ack:{m.frame_id}'), ack_publish(m))
+    rig.step(0.1)
+    assert order[-2:] == ['effort', 'ack:image']
+    assert order[:2] == ['effort', 'ack:joint_states']
+    assert order.count('effort') == order.count('ack:image') + order.count('ack:joint_states') == 11
+
+
+def test_asc_runs_on_vision_and_holds_its_torque_on_joint_states(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 6):
+        torque = rig.step(0.1 * k, error=(0.01, 0.01))
+    assert np.all(np.isfinite(torque)) and np.any(torque != 0.0)
+    rig.set_time(0.51)
+    np.testing.assert_allclose(rig.joint_state(0.51), torque)   # the held u feeds the watchdog
+    assert rig.node.state == 'running'
+
+
+def test_enable_service_turns_control_off_and_on(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 4):
+        assert np.any(rig.step(0.1 * k) != 0.0)
+    assert rig.enable.wait_for_service(timeout_sec=5.0)
+    future = rig.enable.call_async(SetBool.Request(data=False))
+    rig.wait(future.done, 'enable service')
+    assert future.result().success
+    assert rig.node.get_parameter('enabled').value is False
+    for k in range(4, 7):
+        np.testing.assert_array_equal(rig.step(0.1 * k), 0.0)
+    assert rig.node.state == 'disabled'
+    future = rig.enable.call_async(SetBool.Request(data=True))
+    rig.wait(future.done, 'enable service')
+    assert future.result().success
+    rig.step(0.7)
+    assert np.any(rig.step(0.8) != 0.0)
+    assert rig.node.state == 'running'
+
+
+def test_switching_is_bumpless_and_resets_the_law(make_rig) -> None:
+    rig = make_rig(controller='avc')
+    q = (0.01, -0.02)
+    for k in range(1, 30):
+        rig.step(0.1 * k, q=q, error=(0.01 * math.sin(k), 0.005))
+    old = rig.node.law
+    assert isinstance(old, FeedbackAvc)
+    assert rig.set(controller='asc')[0].successful
+    assert rig.node.law is not old
+    assert rig.node.law.samples == 0                       # a fresh (reset) ASC
+    rig.set_time(3.01)
+    np.testing.assert_array_equal(rig.joint_state(3.01, q), 0.0)   # ASC: the reset torque is zero
+    assert rig.set(controller='avc')[0].successful
+    law = rig.node.law
+    assert isinstance(law, FeedbackAvc) and not np.any(law.weights)
+    rig.set_time(3.02)
+    # The AVC starts holding the joint angle it finds: no torque step. (A reference reset to zero would
+    # command K_p·q/m ≈ 1.9e-3 N·m on pan here.)
+    torque = rig.joint_state(3.02, q)
+    np.testing.assert_allclose(torque, 0.0, atol=1e-12)
+    assert rig.node.counts['switches'] == 2
+
+
+def test_target_loss_gives_safe_output_and_relock(make_rig) -> None:
+    rig = make_rig(controller='avc', **{'avc.taps': 16})   # short histories: re-lock within the test
+    q = (0.01, -0.02)
+    for k in range(1, 40):
+        rig.step(0.1 * k, q=q, error=(0.02 * math.sin(0.3 * k), 0.0))
+    w = rig.node.law.weights.copy()
+    for k in range(40, 45):
+        torque = rig.step(0.1 * k, q=q, found=False)
+        assert rig.node.state == 'target_lost'
+        np.testing.assert_allclose(rig.node.law.estimates['u'], q)   # the inner loop holds the joint angle …
+        np.testing.assert_allclose(torque, 0.0, atol=1e-12)  # … where it is: no torque
+    np.testing.assert_array_equal(rig.node.law.weights, w)  # adaptation frozen
+    for k in range(45, 75):                   # the histories refill (taps + model length), then it adapts
+        rig.step(0.1 * k, q=q, error=(0.02 * math.sin(0.3 * k), 0.0))
+    assert rig.node.state == 'running'
+    assert not np.array_equal(rig.node.law.weights, w)      # re-locked: adapting again
+    assert rig.node.counts['lost_frames'] == 5
+
+
+def test_target_loss_with_asc_gives_zero_torque(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 5):
+        rig.step(0.1 * k)
+    np.testing.assert_array_equal(rig.step(0.5, found=False), 0.0)
+    rig.set_time(0.51)
+    np.testing.assert_array_equal(rig.joint_state(0.51), 0.0)
+    assert rig.node.state == 'target_lost'
+
+
+def test_found_flag_false_counts_as_lost_even_with_angles(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    rig.step(0.1)
+    rig.set_time(0.2)
+    rig.joint_state(0.2)
+    np.testing.assert_array_equal(rig.frame(0.2, 0.01, 0.01, found=False), 0.0)
+    assert rig.node.state == 'target_lost'
+
+
+def test_stale_vision_freezes_and_holds_then_relocks(make_rig) -> None:
+    rig = make_rig(controller='avc', input_timeout_s=0.3)
+    q = (0.01, 0.0)
+    for k in range(1, 20):
+        rig.step(0.1 * k, q=q, error=(0.01 * math.sin(k), 0.0))
+    w = rig.node.law.weights.copy()
+    for i in range(1, 60):                      # 0.6 s of joint states and no vision
+        rig.set_time(1.9 + 0.01 * i)
+        torque = rig.joint_state(1.9 + 0.01 * i, q)
+    assert rig.node.state == 'vision_stale'
+    np.testing.assert_allclose(torque, 0.0, atol=1e-12)    # holding the current joint angle
+    np.testing.assert_array_equal(rig.node.law.weights, w)
+    assert rig.node.counts['stale_vision'] == 1
+    rig.step(2.6, q=q)
+    assert rig.node.state == 'running'
+
+
+def test_stale_joint_states_give_zero_torque(make_rig) -> None:
+    rig = make_rig(controller='asc', input_timeout_s=0.3)
+    for k in range(1, 5):
+        rig.step(0.1 * k)
+    rig.set_time(1.0)                           # 0.6 s without joint states
+    np.testing.assert_array_equal(rig.frame(1.0, 0.01, 0.01), 0.0)
+    assert rig.node.state == 'joint_states_stale'
+
+
+@pytest.mark.parametrize(('x', 'y'), [(math.nan, 0.01), (math.inf, 0.0), (0.0, -math.inf)])
+def test_malformed_angles_are_dropped_and_counted(make_rig, x: float, y: float) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 4):
+        rig.step(0.1 * k)
+    samples = rig.node.law.samples
+    rig.frame(0.4, x, y)                        # acknowledged (lock-step goes on), not used
+    assert rig.node.law.samples == samples
+    assert rig.node.counts['dropped_angles'] == 1
+
+
+def test_non_finite_joint_states_are_dropped_and_counted(make_rig) -> None:
+    rig = make_rig(controller='avc')
+    rig.step(0.1)
+    rig.set_time(0.11)
+    before = len(rig.node._buffer)
+    rig.joint_state(0.11, q=(math.nan, 0.0))
+    rig.joint_state(0.11, q=(0.0, 0.0), qd=(math.inf, 0.0))
+    assert rig.node.counts['dropped_joint_states'] == 2
+    assert len(rig.node._buffer) == before
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['dropped_joint_states'] == '2'
+    assert status['controller'] == 'avc'
+
+
+def test_diagnostics_report_state_rates_and_compute_time(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 6):
+        rig.step(0.1 * k)
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    for key in ('state', 'vision_rate_hz', 'joint_state_rate_hz', 'compute_time_mean_ms',
+                'compute_time_max_ms',
+                'saturation_count', 'dropped_angles', 'lost_frames'):
+        assert key in status
+    assert status['state'] == 'running'
+    assert float(status['compute_time_max_ms']) > 0.0
+
+
+@pytest.mark.parametrize(('params', 'reason'), [
+    ({'asc.phi': 0.0}, 'phi'),
+    ({'asc.m_lower': [5000.0, 20000.0]}, 'm_lower'),
+    ({'avc.algorithm': 'rls'}, 'algorithm'),
+    ({'inner.kp': 0.0}, 'kp'),
+    ({'controller': 'pid'}, 'controller'),
+    ({'image_sign': [1.0, 0.5]}, 'image_sign'),
+    ({'controller': 'avc', 'model_file': '/nonexistent/model.yaml'}, 'does not exist'),
+    ({'controller': 'avc', 'frame_rate_hz': 30.0}, 'identified at 10 Hz but the frame rate is 30 Hz'),
+])
+def test_parameters_refused_at_set_time_with_the_reason(make_rig, params: dict, reason: str) -> None:
+    rig = make_rig(controller='asc')
+    law = rig.node.law
+    result = rig.node.set_parameters_atomically([Parameter(k, value=v) for k, v in params.items()])
+    assert not result.successful
+    assert reason in result.reason
+    assert rig.node.law is law
+
+
+def test_parameter_change_rebuilds_the_law(make_rig) -> None:
+    rig = make_rig(controller='avc')
+    assert rig.set(**{'avc.taps': 8})[0].successful
+    assert rig.node.law.params.taps == 8
+
+
+@pytest.mark.parametrize(('params', 'reason'), [
+    ({'controller': 'avc', 'model_file': '/nonexistent/model.yaml'}, 'does not exist'),
+    ({'controller': 'avc', 'frame_rate_hz': 100.0}, 'frame rate is 100 Hz'),
+    ({'asc.eta': 0.0}, 'eta'),
+    ({'preset': 'fastest'}, 'preset'),
+])
+def test_parameters_refused_at_start_with_the_reason(context, model_file, params: dict, reason: str) -> None:
+    overrides = {'model_file': model_file, **params}
+    with pytest.raises(ControllerConfigError, match=reason):
+        ControllerNode(context=context,
+                       parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+
+
+def test_main_exits_non_zero_on_invalid_parameters(capfd) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(['--ros-args', '-p', 'asc.phi:=0.0'])
+    assert exc.value.code == 1
+    assert 'phi' in capfd.readouterr().err
