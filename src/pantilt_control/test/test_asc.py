@@ -1,0 +1,322 @@
+import math
+
+import numpy as np
+import pytest
+
+from pantilt_control.asc import (
+    ASC_PRESETS,
+    AdaptiveSlidingController,
+    AscError,
+    AscParameters,
+    DacModulator,
+    SlidingPath,
+    control_law,
+    internal_model_poles,
+    preset,
+    saturation,
+    sliding_surface,
+    update_mass,
+    update_weights,
+)
+
+SQRT2 = math.sqrt(2.0)
+
+
+def hand_params(**changes):
+    """Plain eq. 17 law, fixed 3-term basis at 0.25 Hz, no D/A modulator: easy to work by hand."""
+    base = dict(
+        sliding_lambda=0.5, eta=0.2, phi=0.1, m_hat0=(1000.0, 2000.0), m_lower=(100.0, 200.0),
+        q_inv=2.0, rho_inv=(1e6, 1e6), basis='fixed', n_terms=3, fundamental_hz=0.25,
+        regressor='plain', adapt_mass=True, dac_bits=0,
+    )
+    base.update(changes)
+    return AscParameters(**base)
+
+
+# -- the laws, one step by hand ------------------------------------------------------------------------
+def test_sliding_surface_eq6():
+    np.testing.assert_allclose(sliding_surface([0.01, -0.02], [0.1, 0.3], 0.5), [0.105, 0.29])
+
+
+def test_saturation_is_the_boundary_layer():
+    np.testing.assert_allclose(saturation([-3.0, -0.5, 0.0, 0.25, 7.0]), [-1.0, -0.5, 0.0, 0.25, 1.0])
+
+
+@pytest.mark.parametrize(
+    's, rate, d_hat, expected_accel',
+    [
+        # inside the layer: −d̂ − λx̃' − η·s/φ  with λ = 0.5, η = 0.2, φ = 0.1
+        (0.05, 0.02, 0.1, -0.1 - 0.01 - 0.2 * 0.5),
+        # outside the layer: sat = ±1
+        (0.3, -0.04, -0.2, 0.2 + 0.02 - 0.2),
+        (-1.0, 0.0, 0.0, 0.2),
+    ],
+)
+def test_control_law_eq9(s, rate, d_hat, expected_accel):
+    p = hand_params()
+    two = np.ones(2)
+    u = control_law(s * two, rate * two, d_hat * two, np.array([1000.0, 2000.0]), p)
+    np.testing.assert_allclose(u, [expected_accel / 1000.0, expected_accel / 2000.0])
+
+
+def test_control_law_robust_term_eq22_and_reference():
+    p = hand_params(delta=0.05)
+    u = control_law(np.array([0.01, -0.01]), np.zeros(2), np.zeros(2), np.array([1.0, 1.0]), p, [0.3, 0.3])
+    # 0.3 − η·s/φ − δ·sgn(s)
+    np.testing.assert_allclose(u, [0.3 - 0.02 - 0.05, 0.3 + 0.02 + 0.05])
+
+
+def test_update_weights_eq17_and_sigma_modification_eq24():
+    w = np.array([[1.0, 0.0, 2.0], [0.0, 0.0, 0.0]])
+    z = np.array([[1.0, SQRT2, 0.0], [1.0, SQRT2, 0.0]])
+    new = update_weights(w, z, np.array([0.1, -0.2]), dt=0.1, q_inv=2.0, sigma_w=0.5)
+    expected = w + 0.1 * (2.0 * z * np.array([[0.1], [-0.2]]) - 0.5 * w)
+    np.testing.assert_allclose(new, expected)
+    np.testing.assert_allclose(new[0], [1.0 + 0.1 * (0.2 - 0.5), 0.1 * 0.2 * SQRT2, 2.0 - 0.1])
+
+
+@pytest.mark.parametrize(
+    'm, s, u, sigma_m, expected',
+    [
+        (600.0, 0.1, 2.0, 0.0, 600.0 + 0.1 * 1e3 * 0.2),  # eq. 16 step above the bound
+        (600.0, -0.1, 20.0, 0.0, 500.0),  # a step that would cross the bound stops on it
+        (500.0, -0.1, 2.0, 0.0, 500.0),  # at the bound with s·u ≤ 0: frozen (eq. 18, third case)
+        (500.0, 0.0, 2.0, 0.0, 500.0),
+        (500.0, 0.1, 2.0, 0.0, 500.0 + 0.1 * 1e3 * 0.2),  # at the bound with s·u > 0: moves up
+        (520.0, 0.0, 0.0, 1.0, 500.0),  # σ-modification (eq. 25) pulling below the bound: held on it
+        (1000.0, 0.0, 0.0, 0.1, 1000.0 - 0.1 * 0.1 * 1000.0),
+    ],
+)
+def test_update_mass_projection_eq18_25(m, s, u, sigma_m, expected):
+    new = update_mass(np.array([m]), np.array([s]), np.array([u]), 0.1, np.array([1e3]), sigma_m,
+                      np.array([500.0]))
+    np.testing.assert_allclose(new, [expected])
+    assert new[0] >= 500.0
+
+
+def test_projection_keeps_m_hat_above_bound_over_many_steps():
+    rng = np.random.default_rng(0)
+    m = np.array([600.0, 600.0])
+    for _ in range(2000):
+        m = update_mass(m, rng.normal(0, 1, 2), rng.normal(-1, 1, 2), 0.1, np.array([50.0, 50.0]), 0.01,
+                        np.array([500.0, 550.0]))
+        assert np.all(m >= [500.0, 550.0])
+
+
+# -- the controller, sample by sample ------------------------------------------------------------------
+def test_controller_three_samples_by_hand():
+    p = hand_params()
+    c = AdaptiveSlidingController(p)
+    lam, eta, phi = 0.5, 0.2, 0.1
+    m = np.array([1000.0, 2000.0])
+    e0, e1, e2 = np.array([0.01, -0.02]), np.array([0.012, -0.018]), np.array([0.013, -0.017])
+
+    u0 = c.update(0.0, e0, np.zeros(2), True)  # first sample: no rate, no adaptation
+    s0 = lam * e0
+    np.testing.assert_allclose(u0, -eta * np.clip(s0 / phi, -1, 1) / m)
+    np.testing.assert_allclose(c.w_hat, 0.0)
+    np.testing.assert_allclose(c.inner_command(0.05, np.zeros(2), np.zeros(2)), u0)
+
+    u1 = c.update(0.1, e1, np.zeros(2), True)
+    rate1 = (e1 - e0) / 0.1
+    s1 = rate1 + lam * e1
+    u1_hand = (-lam * rate1 - eta * np.clip(s1 / phi, -1, 1)) / m
+    np.testing.assert_allclose(c.estimates['s'], s1)
+    np.testing.assert_allclose(u1, u1_hand)
+    z1 = np.array([1.0, SQRT2 * math.cos(2 * math.pi * 0.025), SQRT2 * math.sin(2 * math.pi * 0.025)])
+    w1 = 0.1 * 2.0 * np.outer(s1, z1)
+    m1 = m + 0.1 * 1e6 * s1 * u1_hand
+    np.testing.assert_allclose(c.w_hat, w1)
+    np.testing.assert_allclose(c.m_hat, m1)
+
+    c.update(0.2, e2, np.zeros(2), True)
+    z2 = np.array([1.0, SQRT2 * math.cos(2 * math.pi * 0.05), SQRT2 * math.sin(2 * math.pi * 0.05)])
+    d2 = w1 @ z2
+    rate2 = (e2 - e1) / 0.1
+    s2 = rate2 + lam * e2
+    np.testing.assert_allclose(c.estimates['d_hat'], d2)
+    np.testing.assert_allclose(c.estimates['u'], (-d2 - lam * rate2 - eta * np.clip(s2 / phi, -1, 1)) / m1)
+    assert set(c.estimates) == {'m_hat', 'd_hat', 's', 'u'}
+
+
+def test_lost_target_freezes_adaptation_zero_torque_and_relocks_cleanly():
+    c = AdaptiveSlidingController(hand_params())
+    for k in range(5):
+        c.update(0.1 * k, np.array([0.01 * k, -0.01 * k]), np.zeros(2), True)
+    w, m = c.w_hat.copy(), c.m_hat.copy()
+    assert np.any(w != 0.0)
+    np.testing.assert_array_equal(c.update(0.5, np.array([0.1, 0.1]), np.zeros(2), False), [0.0, 0.0])
+    np.testing.assert_array_equal(c.inner_command(0.55, np.zeros(2), np.zeros(2)), [0.0, 0.0])
+    nan = np.array([math.nan, math.nan])
+    np.testing.assert_array_equal(c.update(0.6, nan, np.zeros(2), True), [0.0, 0.0])
+    np.testing.assert_array_equal(c.w_hat, w)
+    np.testing.assert_array_equal(c.m_hat, m)
+    assert c.lost_samples == 2
+    # re-lock: the finite difference restarts (x̃' = 0, no jump from the stale sample), no adaptation yet
+    e = np.array([0.02, -0.01])
+    u = c.update(0.7, e, np.zeros(2), True)
+    d_hat = c.estimates['d_hat']
+    np.testing.assert_allclose(c.estimates['s'], 0.5 * e)
+    np.testing.assert_allclose(u, (-d_hat - 0.2 * np.clip(0.5 * e / 0.1, -1, 1)) / m)
+    np.testing.assert_array_equal(c.w_hat, w)
+    c.update(0.8, e, np.zeros(2), True)
+    assert np.any(c.w_hat != w)  # and adapts again from the next sample
+
+
+def test_repeated_or_old_stamp_keeps_the_command():
+    c = AdaptiveSlidingController(hand_params())
+    u0 = c.update(1.0, np.array([0.01, 0.0]), np.zeros(2), True)
+    np.testing.assert_array_equal(c.update(1.0, np.array([0.5, 0.5]), np.zeros(2), True), u0)
+    np.testing.assert_array_equal(c.update(0.9, np.array([0.5, 0.5]), np.zeros(2), True), u0)
+
+
+def test_reset_restores_initial_state():
+    c = AdaptiveSlidingController(hand_params())
+    for k in range(4):
+        c.update(0.1 * k, np.array([0.01, 0.02 * k]), np.zeros(2), True)
+    c.reset()
+    np.testing.assert_array_equal(c.w_hat, 0.0)
+    np.testing.assert_array_equal(c.m_hat, [1000.0, 2000.0])
+    np.testing.assert_array_equal(c.inner_command(0.0, np.zeros(2), np.zeros(2)), [0.0, 0.0])
+
+
+def test_weights_converge_on_a_known_disturbance_in_an_ideal_plant():
+    """Eq. 13 in the ideal loop: x'' = m·u + d with d in the basis; ŵ → w (plain eq. 17 law)."""
+    f0 = 0.5
+    w_true = np.array([[0.3, 0.2, -0.1], [-0.1, 0.05, 0.25]])
+    p = hand_params(sliding_lambda=1.0, eta=1.0, phi=0.1, m_hat0=(2.0, 3.0), m_lower=(1.0, 1.0),
+                    fundamental_hz=f0, q_inv=20.0, adapt_mass=False)
+    c = AdaptiveSlidingController(p)
+    m = np.array([2.0, 3.0])
+    dt = 2e-3
+    x = np.array([0.01, -0.02])
+    v = np.zeros(2)
+    for k in range(6000):
+        t = k * dt
+        u = c.update(t, x, np.zeros(2), True)
+        tm = t + 0.5 * dt
+        z = np.array([1.0, SQRT2 * math.cos(2 * math.pi * f0 * tm), SQRT2 * math.sin(2 * math.pi * f0 * tm)])
+        a = m * u + w_true @ z
+        x = x + v * dt + 0.5 * a * dt**2
+        v = v + a * dt
+    np.testing.assert_allclose(c.w_hat, w_true, atol=0.01)
+    assert np.max(np.abs(x)) < 1e-3
+
+
+# -- D/A modulator ---------------------------------------------------------------------------------------
+def test_dac_modulator_averages_to_u_on_the_grid():
+    mod = DacModulator(12, [0.01, 0.001])
+    u = np.array([1.2345e-4, -3.21e-6])
+    outs = np.array([mod.step(0.01 * k, u, u, periodic=True) for k in range(1000)])
+    codes = outs / mod.lsb
+    np.testing.assert_allclose(codes, np.round(codes), atol=1e-9)
+    assert np.all(np.abs(outs - u) <= mod.lsb * 1.5)
+    np.testing.assert_allclose(outs.mean(axis=0), u, atol=float(np.max(mod.lsb)) / 500)
+
+
+def test_dac_modulator_same_instant_calls_in_either_order():
+    u_old, u_new = np.array([3.3e-5, 0.0]), np.array([-7.7e-5, 0.0])
+    results = []
+    for order in ('update_first', 'joint_first'):
+        mod = DacModulator(12, [0.01, 0.001])
+        for k in range(50):
+            mod.step(0.01 * k, u_old, u_old, periodic=True)
+        if order == 'update_first':
+            mod.step(0.5, u_old, u_new, periodic=False)
+            out = mod.step(0.5, u_new, u_new, periodic=True)
+        else:
+            mod.step(0.5, u_old, u_old, periodic=True)
+            out = mod.step(0.5, u_old, u_new, periodic=False)
+        results.append(out)
+    np.testing.assert_allclose(results[0], results[1])
+
+
+# -- the sampled-loop model --------------------------------------------------------------------------------
+def test_path_model_reduces_to_eq13_in_the_continuous_limit():
+    p = AscParameters(sliding_lambda=1.0, eta=0.5, phi=0.1, loop_delay_frames=0.0, model_damping=0.0,
+                      model_actuator_lag_s=0.0)
+    f = np.array([0.0, 0.3, 1.0])
+    expected = 1.0 / (2j * math.pi * f + 5.0)
+    np.testing.assert_allclose(SlidingPath.build(p, 1e-4).response(f), expected, rtol=2e-3)
+
+
+def test_paper_gains_are_unstable_at_10_hz_with_one_frame_delay_and_defaults_are_not():
+    assert SlidingPath.build(ASC_PRESETS['paper'], 0.1).spectral_radius > 1.0
+    for ratio in (0.5, 1.0, 2.0):
+        assert SlidingPath.build(ASC_PRESETS['default'], 0.1, ratio).stable
+        for tones in ([0.3], [0.5], [0.6], [0.3, 0.5], [0.4, 0.6], [0.23, 0.71]):
+            poles = internal_model_poles(ASC_PRESETS['default'], 0.1, tones, ratio)
+            assert np.max(np.abs(poles)) < 1.0, (ratio, tones)
+
+
+# -- parameters --
+@pytest.mark.parametrize(
+    'changes, field',
+    [
+        ({'sliding_lambda': 0.0}, 'sliding_lambda'),
+        ({'eta': -1.0}, 'eta'),
+        ({'phi': math.nan}, 'phi'),
+        ({'q_inv': 0.0}, 'q_inv'),
+        ({'delta': -0.1}, 'delta'),
+        ({'sigma_w': math.inf}, 'sigma_w'),
+        ({'derivative_tau_s': -0.01}, 'derivative_tau_s'),
+        ({'m_hat0': (0.0, 1.0)}, 'm_hat0'),
+        ({'m_hat0': (1.0, 2.0, 3.0)}, 'm_hat0'),
+        ({'m_lower': (5000.0, 100.0)}, 'm_lower'),
+        ({'rho_inv': (1.0, -1.0)}, 'rho_inv'),
+        ({'basis': 'wavelet'}, 'basis'),
+        ({'regressor': 'magic'}, 'regressor'),
+        ({'n_terms': 14}, 'n_terms'),
+        ({'tone_slots': 0}, 'tone_slots'),
+        ({'adapt_mass': 1}, 'adapt_mass'),
+        ({'dac_bits': 40}, 'dac_bits'),
+        ({'torque_limit': (-1.0, 0.0)}, 'torque_limit'),
+        ({'freq_max_hz': 0.01}, 'max_hz'),
+    ],
+)
+def test_parameters_rejected_with_field_name(changes, field):
+    with pytest.raises(AscError, match=field):
+        AscParameters(**changes)
+
+
+def test_presets_and_overrides():
+    assert set(ASC_PRESETS) >= {'paper', 'default'}
+    paper = ASC_PRESETS['paper']
+    values = (paper.phi, paper.eta, paper.sliding_lambda, paper.n_terms, paper.fundamental_hz)
+    assert values == (0.1, 10.0, 0.1, 15, 0.1)
+    assert paper.regressor == 'plain' and paper.basis == 'fixed'
+    assert preset('default', eta=0.3).eta == 0.3
+    with pytest.raises(AscError, match='unknown ASC preset'):
+        preset('nope')
+    with pytest.raises(AscError, match='unknown ASC parameter'):
+        preset('default', gain=1.0)
+
+
+# -- closed loop through the in-process harness (reference rig, 10 frames/s, one-frame delay) --
+def _closed_loop(params, tones_hz, on_s=40.0):
+    from pantilt_tools.experiment.harness import LoopConfig, simulate
+    from pantilt_tools.experiment.metrics import attenuation_db, window_rms
+    from stewart_disturbance.waveforms import BaseMotion
+
+    motion = BaseMotion.from_config(
+        {'ramp_s': 2.0, 'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': f} for f in tones_hz]}
+    )
+    config = LoopConfig(off_s=10.0, on_s=on_s, render=False, seed=2)
+    controller = AdaptiveSlidingController(params)
+    trace = simulate(config, motion, controller)
+    end = config.duration_s
+    off = window_rms(trace.t, trace.camera_angle[:, 0], 0.0, 10.0)
+    on = window_rms(trace.t, trace.camera_angle[:, 0], end - 10.0, end)
+    return trace, controller, attenuation_db(off, on)
+
+
+def test_closed_loop_default_attenuates_an_off_grid_tone_on_the_reference_rig():
+    trace, controller, att = _closed_loop(ASC_PRESETS['default'], [0.43])
+    assert not trace.diverged
+    np.testing.assert_allclose(controller.frequencies_hz, [0.43], atol=2e-3)
+    assert att >= 35.0
+
+
+def test_closed_loop_paper_preset_diverges_at_10_hz():
+    trace, _, _ = _closed_loop(ASC_PRESETS['paper'], [0.5], on_s=5.0)
+    assert trace.diverged and trace.diverged_at_s < 10.0 + 2.0
