@@ -337,20 +337,21 @@ class TrackerNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Run the tracker node until shut down; 1 (with the reason logged) on invalid parameters."""
     rclpy.init(args=args)
+    node = None
+    code = 0
     try:
         node = TrackerNode()
+        rclpy.spin(node)
     except (ValueError, ParameterException) as exc:
         rclpy.logging.get_logger('tracker').error(f'invalid parameters: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
+        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # a signal during construction or spin: a clean stop
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == '__main__':
