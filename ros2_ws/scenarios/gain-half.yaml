@@ -1,0 +1,11 @@
+# Plant-gain mismatch: the rig's m = 1/I is half of what the controller assumes (a heavier payload).
+name: gain-half
+seed: 4
+description: "true m = 0.5 × nominal on both axes, 0.5 Hz on both"
+phases: {off_s: 30, on_s: 90, window_s: 30}
+disturbance:
+  yaw: [{amplitude_deg: 2.0, frequency_hz: 0.5}]
+  pitch: [{amplitude_deg: 2.0, frequency_hz: 0.5}]
+  ramp_s: 2.0
+rig: {m: [1066.0, 39550.0]}
+controller: {type: asc, preset: default}

@@ -1,0 +1,150 @@
+"""The ``pantilt`` command: run experiments, the paper's tables, the benchmarks, identify the secondary path.
+
+pantilt experiment SCENARIO.yaml [--graph] [--json OUT] [--plot OUT.png] [--bag DIR]
+pantilt tables [--graph] [--preset default|paper] [--out DIR] [--workers N]
+pantilt bench [--out DIR] [--quick]
+pantilt identify ...            (pantilt_tools.identify)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+#: Results go under the repository's results/ (ignored by git); docs/results.md keeps the measured tables.
+RESULTS_DIR = Path(__file__).resolve().parents[3] / 'results'
+DEFAULT_TABLES_DIR = RESULTS_DIR / 'tables'
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='pantilt', description='pan/tilt vibration control experiments')
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    exp = sub.add_parser(
+        'experiment',
+        help='run one scenario and score it',
+        description='Run one scenario (control off, then on) and print its attenuation.',
+    )
+    exp.add_argument('scenario', type=Path, help='scenario YAML file')
+    exp.add_argument(
+        '--graph', action='store_true', help='run the real nodes over DDS (lock-step) instead of in-process'
+    )
+    exp.add_argument('--json', type=Path, metavar='OUT', help='write the result as JSON')
+    exp.add_argument('--plot', type=Path, metavar='OUT.png', help='write a figure of the run')
+    exp.add_argument('--bag', type=Path, metavar='DIR', help='record the run as a rosbag2 (MCAP)')
+    exp.add_argument('--seed', type=int, help='override the scenario seed')
+    exp.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for --graph (default: the environment)')
+
+    tab = sub.add_parser(
+        'tables',
+        help="the paper's Tables 1-4 and Figs. 5-8 (26 runs)",
+        description="Run the paper's 26 cases and write a Markdown report, figures and JSON.",
+    )
+    tab.add_argument('--graph', action='store_true', help='run every case through the node graph')
+    tab.add_argument('--preset', choices=('default', 'paper'), default='default', help='controller presets')
+    tab.add_argument('--out', type=Path, help=f'output directory (default {DEFAULT_TABLES_DIR}/<preset>)')
+    tab.add_argument('--workers', type=int, help='parallel runs (default 2 in-process, 1 with --graph)')
+
+    bench = sub.add_parser(
+        'bench',
+        help='benchmarks (JSON + Markdown into ros2_ws/bench/results/)',
+        description='Measure the per-stage costs, the table time, graph speed and latency.',
+    )
+    bench.add_argument('--out', type=Path, help='output directory (default ros2_ws/bench/results)')
+    bench.add_argument('--quick', action='store_true', help='shorter runs (a smoke test of the benchmarks)')
+
+    ident = sub.add_parser(
+        'identify', help='identify the AVC secondary path (pantilt_tools.identify)', add_help=False
+    )
+    ident.add_argument('args', nargs=argparse.REMAINDER)
+    return parser
+
+
+def _experiment(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from pantilt_tools.experiment.runner import format_result, run_in_process
+    from pantilt_tools.experiment.scenario import load_scenario
+    from pantilt_tools.experiment.schema import ScenarioError
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        print(f'pantilt experiment: {exc}', file=sys.stderr)
+        return 2
+    if args.seed is not None:
+        if args.seed < 0:
+            print('pantilt experiment: --seed: ≥ 0 expected', file=sys.stderr)
+            return 2
+        scenario = replace(scenario, seed=args.seed)
+    if args.bag is not None and args.bag.exists():
+        print(f'pantilt experiment: --bag: {args.bag} exists: refusing to overwrite', file=sys.stderr)
+        return 2
+    if args.graph:
+        from pantilt_tools.experiment.graph import GraphRunError, run_graph
+
+        try:
+            result = run_graph(scenario, domain_id=args.domain_id, bag_dir=args.bag, progress=sys.stderr)
+        except GraphRunError as exc:
+            print(f'pantilt experiment: {exc}', file=sys.stderr)
+            return 1
+    else:
+        result = run_in_process(scenario)
+        if args.bag is not None:
+            from pantilt_tools.experiment.recording import write_run_bag
+
+            write_run_bag(result, args.bag)
+    print(format_result(result))
+    if args.json:
+        result.write_json(args.json)
+        print(f'JSON: {args.json}')
+    if args.plot:
+        from pantilt_tools.experiment.figures import run_figure
+
+        run_figure(result.record, args.plot, f'{scenario.name} ({scenario.controller.type}, {result.mode})')
+        print(f'figure: {args.plot}')
+    if args.bag:
+        print(f'bag: {args.bag}')
+    return 0
+
+
+def _tables(args: argparse.Namespace) -> int:
+    from pantilt_tools.experiment.tables import run_tables
+
+    out = args.out or DEFAULT_TABLES_DIR / (args.preset + ('-graph' if args.graph else ''))
+    workers = args.workers or (1 if args.graph else 2)
+    results, report = run_tables(out, preset=args.preset, graph=args.graph, workers=workers)
+    print(report.read_text(encoding='utf-8').split('## Every run')[0].rstrip())
+    print(f'\nreport: {report}')
+    return 1 if any(r.error for r in results) else 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from pantilt_tools.experiment.bench import run_bench
+
+    return run_bench(out_dir=args.out, quick=args.quick)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pantilt`` command; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == 'identify':
+        from pantilt_tools.identify import main as identify_main
+
+        return int(identify_main(argv[1:]) or 0)
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == 'experiment':
+            return _experiment(args)
+        if args.command == 'tables':
+            return _tables(args)
+        return _bench(args)
+    except KeyboardInterrupt:
+        print('pantilt: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

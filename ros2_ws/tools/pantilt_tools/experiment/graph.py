@@ -1,0 +1,572 @@
+"""Run a scenario through the real node graph: processes over DDS, the simulator owning time in lock-step.
+
+The nodes are started with the launch library (the nodes of ``ros2_ws/launch/sim_closed_loop.py``: hardware
+with the ``sim`` backend, ``sim_time`` and ``lockstep``; tracker; controller; disturbance), each with its
+``ros2_ws/config/<node>.yaml`` and then the scenario's values as a parameters file. The hardware node starts
+unconfigured (``autostart: false``) and this runner configures and activates it through its lifecycle
+services once every node is up, so sim time 0 is the same instant for all of them. A recorder node in this
+process (``use_sim_time``) collects ``/sim/ground_truth`` (true pointing error), ``/vision/target_angles``
+(measured), the torque commands and the controller's estimates; at ``off_s`` of sim time it switches the
+controller on through its ``~/enable`` service (std_srvs/SetBool), and at the end of the run (or once
+the run has clearly diverged) it stops the graph. The record is scored by the same code as in-process.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from pantilt_tools.experiment.controllers import controller_parameters, tracker_parameters
+from pantilt_tools.experiment.metrics import DIVERGENCE_LIMIT_RAD, Record, is_diverged
+from pantilt_tools.experiment.runner import RunResult, score_record
+from pantilt_tools.experiment.scenario import Scenario
+from pantilt_tools.experiment.schema import dataclass_to_plain
+
+#: Topics a ``--bag`` of a graph run records: images (300 KB each) and the base-motion look-ahead (the
+#: ground truth carries the base angle) are left out, so a 120 s run makes a bag of a few MB.
+BAG_TOPICS = (
+    '/sim/ground_truth',
+    '/pantilt/joint_states',
+    '/pantilt/effort_command',
+    '/vision/target_angles',
+    '/vision/target_found',
+    '/vision/centroid',
+    '/control/m_hat',
+    '/control/d_hat',
+    '/control/s',
+    '/control/u',
+    '/clock',
+)
+#: The controller's estimates recorded (``/control/<name>``).
+ESTIMATES = ('m_hat', 'd_hat', 's', 'u')
+#: Look-ahead of the disturbance node's base-motion messages in graph runs, s.
+LOOKAHEAD_S = 0.5
+#: The hardware node's lock-step wait limit in graph runs (wall time), s.
+LOCKSTEP_TIMEOUT_S = 10.0
+#: The hardware node's /clock period in graph runs (sim time), s.
+CLOCK_PERIOD_S = 0.1
+#: Wall-clock limits: node start-up (discovery) and the longest stall of sim time.
+STARTUP_TIMEOUT_S = 30.0
+STALL_TIMEOUT_S = 20.0
+
+
+class GraphRunError(RuntimeError):
+    """The graph could not run the scenario (a node failed, start-up timed out, time stalled)."""
+
+
+# -- the scenario as node parameters ----------------------------------------------------------------------
+
+
+def hardware_parameters(scenario: Scenario) -> dict[str, Any]:
+    """The hardware node's parameters for the scenario (``rig.*``, ``camera.*``, rates, seed)."""
+    rig = dataclass_to_plain(scenario.rig)
+    cam = scenario.camera
+    camera = {
+        key: value
+        for key, value in dataclass_to_plain(cam.parameters).items()
+        if key not in ('bank_frames', 'principal_point')
+    }
+    if cam.parameters.principal_point is not None:
+        camera['principal_point'] = list(cam.parameters.principal_point)
+    camera['frame_rate_hz'] = cam.rate_hz
+    camera['delay_frames'] = cam.delay_frames
+    if cam.occlusions:
+        camera['occlusions'] = [float(v) for window in cam.occlusions for v in window]
+    return {
+        'autostart': False,
+        # A lock-step wait that times out lets the simulator run on without the command: on a loaded
+        # machine that changes the result, so the runner waits long (a real stall is caught by the runner).
+        'lockstep_timeout_s': LOCKSTEP_TIMEOUT_S,
+        # Lock-step on the joint states too: the inner loop's torque answers the sample it was computed
+        # from, as in the harness (otherwise it lands some ms of sim time later, by machine load).
+        'lockstep_joint_states': True,
+        # /clock wakes every node's time source: 10 Hz of sim time instead of 100 Hz nearly doubles the
+        # real-time factor (1.6 → 2.9 measured) and changes no result (lock-step orders the loop, the
+        # disturbance's look-ahead covers 5 clock periods).
+        'clock_period_s': CLOCK_PERIOD_S,
+        'seed': scenario.seed,
+        'joint_state_rate_hz': scenario.joint_state_rate_hz,
+        'integration_step_s': min(0.001, 1.0 / scenario.joint_state_rate_hz),
+        'rig': {k: (list(v) if isinstance(v, list | tuple) else v) for k, v in rig.items()},
+        'camera': camera,
+    }
+
+
+def _degrees(spec: Mapping[str, Any], stem: str) -> float:
+    if f'{stem}_deg' in spec:
+        return float(spec[f'{stem}_deg'])
+    if f'{stem}_rad' in spec:
+        return math.degrees(float(spec[f'{stem}_rad']))
+    return 0.0
+
+
+def disturbance_parameters(scenario: Scenario) -> dict[str, Any] | None:
+    """The disturbance node's parameters for the scenario, or None when the base stands still.
+
+    Raises:
+        GraphRunError: a mix of waveform kinds the node cannot generate at once.
+    """
+    spec = scenario.disturbance.config()
+    axes = {k: (v if isinstance(v, list) else [v]) for k, v in spec.items() if isinstance(v, list | dict)}
+    moving = {axis: comps for axis, comps in axes.items() if comps and scenario.disturbance.moves(axis)}
+    if not moving:
+        return None
+    kinds = {c.get('kind', 'tone') for comps in moving.values() for c in comps}
+    ramp = float(spec.get('ramp_s', 0.0))
+    params: dict[str, Any] = {
+        'ramp_in_s': float(spec.get('ramp_in_s', ramp)),
+        'ramp_out_s': float(spec.get('ramp_out_s', ramp)),
+        'start_s': float(spec.get('start_s', 0.0)),
+        'stop_s': float(spec['stop_s']) if spec.get('stop_s') is not None else 0.0,
+        'check_horizon_s': max(120.0, scenario.phases.total_s),
+        # Faster than real time the node's sim-time timer skips ticks (PLATFORM.md): a long look-ahead keeps
+        # the base motion ahead of the lock-stepped simulator, which would otherwise stall on it.
+        'lookahead_s': LOOKAHEAD_S,
+    }
+    if kinds == {'tone'}:
+        params['waveform'] = 'tones'
+        params['tones'] = {'axes': sorted(moving)}
+        for axis, comps in moving.items():
+            params[axis] = {
+                'amplitudes_deg': [_degrees(c, 'amplitude') for c in comps],
+                'frequencies_hz': [float(c['frequency_hz']) for c in comps],
+                'phases_deg': [_degrees(c, 'phase') for c in comps],
+            }
+        return params
+    if kinds == {'sea'} and all(len(c) == 1 for c in moving.values()):
+        first = next(iter(moving.values()))[0]
+        if any(comps[0] != first for comps in moving.values()):
+            raise GraphRunError('disturbance: --graph needs the same sea-state spectrum on every moving axis')
+        params['waveform'] = 'sea'
+        params['sea'] = {
+            'axes': sorted(moving),
+            'rms_deg': _degrees(first, 'rms'),
+            'peak_frequency_hz': float(first['peak_frequency_hz']),
+            'gamma': float(first.get('gamma', 1.0)),
+            'n_tones': int(first.get('n_tones', 64)),
+            'f_min_hz': float(first.get('f_min_hz') or 0.0),
+            'f_max_hz': float(first.get('f_max_hz') or 0.0),
+            'seed': int(first.get('seed', spec.get('seed', 0))),
+        }
+        return params
+    raise GraphRunError(f'disturbance: --graph runs tones or one sea state, not {sorted(kinds)}')
+
+
+def tracker_node_parameters(scenario: Scenario) -> dict[str, Any]:
+    """The tracker node's parameters (``TrackerParameters`` fields)."""
+    return dataclass_to_plain(tracker_parameters(scenario.tracker, 'tracker'))
+
+
+def controller_node_parameters(scenario: Scenario) -> dict[str, Any]:
+    """The controller node's parameters, starting disabled (the runner enables it at ``off_s``).
+
+    Type, preset, ``asc.*`` / ``avc.*`` / ``inner.*`` overrides, model file, frame rate, image sign.
+    """
+    section = scenario.controller
+    params: dict[str, Any] = {
+        'controller': section.type,
+        'preset': section.preset,
+        'enabled': False,
+        'image_sign': list(scenario.camera.image_sign),
+        'frame_rate_hz': scenario.camera.rate_hz,
+    }
+    settings = controller_parameters(section, 'controller.params')
+    if section.type == 'asc' and section.params:
+        params['asc'] = _plain_overrides(section.params)
+    elif section.type == 'avc':
+        from pantilt_tools.experiment.identification import model_file_for
+
+        overrides = dict(section.params)
+        inner = overrides.pop('inner', None) or {}
+        model = overrides.pop('model_file', '') or str(model_file_for(scenario, settings.inner))
+        params['model_file'] = str(Path(model).resolve())
+        if overrides:
+            params['avc'] = _plain_overrides(overrides)
+        if inner:
+            params['inner'] = _plain_overrides(inner)
+    return params
+
+
+def _plain_overrides(values: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: (list(v) if isinstance(v, list | tuple) else v) for k, v in dict(values).items()}
+
+
+# -- the recorder -----------------------------------------------------------------------------------------
+
+
+class _Recorder:
+    """An rclpy node in this process that records what the scores need (sim time)."""
+
+    def __init__(self, context: Any, image_sign: tuple[float, float]) -> None:
+        from geometry_msgs.msg import Vector3Stamped
+        from rclpy.node import Node
+        from rclpy.parameter import Parameter
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        self.node = Node(
+            'experiment_recorder',
+            context=context,
+            parameter_overrides=[Parameter('use_sim_time', Parameter.Type.BOOL, True)],
+        )
+        self.sign = np.asarray(image_sign, dtype=float)
+        self.truth_t: list[float] = []
+        self.truth: list[tuple[float, float, float, float]] = []
+        self.frame_t: list[float] = []
+        self.measured: list[tuple[float, float]] = []
+        self.commands: list[tuple[float, float, float]] = []
+        self.estimates: dict[str, list[tuple[float, float, float]]] = {name: [] for name in ESTIMATES}
+        self.sim_time = 0.0
+        self.malformed = 0
+        self._index: tuple[int, int, int, int] | None = None
+        reliable = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
+        )
+        n = self.node
+        n.create_subscription(JointState, '/sim/ground_truth', self._on_truth, reliable)
+        n.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, reliable)
+        n.create_subscription(Float64MultiArray, '/pantilt/effort_command', self._on_command, reliable)
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.diagnostics: dict[str, dict[str, str]] = {}
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QoSProfile(depth=50))
+        n.create_subscription(
+            Clock, '/clock', self._on_clock, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        )
+        for name in self.estimates:
+            n.create_subscription(Float64MultiArray, f'/control/{name}', self._estimate(name), reliable)
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            self.diagnostics[status.name] = {'message': status.message, **values}
+
+    def _on_clock(self, msg: Any) -> None:
+        self.sim_time = max(self.sim_time, msg.clock.sec + msg.clock.nanosec * 1e-9)
+
+    def _on_truth(self, msg: Any) -> None:
+        if self._index is None:
+            try:
+                self._index = tuple(
+                    msg.name.index(n) for n in ('pan_camera', 'tilt_camera', 'pan_joint', 'tilt_joint')
+                )
+            except ValueError:
+                self.malformed += 1
+                return
+        i = self._index
+        if len(msg.position) <= max(i):
+            self.malformed += 1
+            return
+        self.truth_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        self.truth.append(tuple(msg.position[k] for k in i))
+
+    def _on_angles(self, msg: Any) -> None:
+        self.frame_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        self.measured.append((msg.vector.x, msg.vector.y))
+
+    def _on_command(self, msg: Any) -> None:
+        if len(msg.data) == 2:
+            self.commands.append((self.sim_time, msg.data[0], msg.data[1]))
+
+    def _estimate(self, name: str) -> Any:
+        def callback(msg: Any) -> None:
+            if len(msg.data) == 2:
+                self.estimates[name].append((self.sim_time, msg.data[0], msg.data[1]))
+
+        return callback
+
+    def latest_error(self) -> np.ndarray:
+        """The last few true pointing errors (rad)."""
+        return np.asarray(self.truth[-50:], dtype=float)[:, :2] if self.truth else np.zeros((0, 2))
+
+    def record(self, control_on_s: float, full_scale: np.ndarray, diverged: bool) -> Record:
+        """The run as a metrics Record."""
+        order = np.argsort(np.asarray(self.truth_t))
+        t = np.asarray(self.truth_t)[order]
+        truth = np.asarray(self.truth, dtype=float).reshape(-1, 4)[order]
+        frames = np.argsort(np.asarray(self.frame_t))
+        frame_t = np.asarray(self.frame_t)[frames]
+        image = np.asarray(self.measured, dtype=float).reshape(-1, 2)[frames]
+        found = np.all(np.isfinite(image), axis=1)
+        measured = np.where(found[:, None], image * self.sign, np.nan)
+        cmd = np.asarray(self.commands, dtype=float).reshape(-1, 3)
+        on = cmd[:, 0] >= control_on_s
+        saturated = (
+            np.mean(np.abs(cmd[on, 1:]) >= full_scale * (1 - 1e-9), axis=0) if np.any(on) else np.zeros(2)
+        )
+        estimates = {}
+        estimate_t = frame_t
+        for name, values in self.estimates.items():
+            arr = np.asarray(values, dtype=float).reshape(-1, 3)
+            if arr.size:
+                estimates[name] = arr[:, 1:]
+                estimate_t = arr[:, 0]
+        if estimates and len({v.shape[0] for v in estimates.values()}) > 1:
+            n = min(v.shape[0] for v in estimates.values())
+            estimates = {k: v[:n] for k, v in estimates.items()}
+            estimate_t = estimate_t[:n]
+        return Record(
+            t=t,
+            true_error=truth[:, :2],
+            frame_t=frame_t,
+            measured=measured,
+            found=found,
+            control_on_s=control_on_s,
+            saturated_fraction=saturated,
+            diverged=diverged,
+            estimates=estimates,
+            estimate_t=estimate_t if estimates else np.zeros(0),
+            end_s=float(t[-1]) if t.size else 0.0,
+            joint_angle=truth[:, 2:],
+        )
+
+
+# -- the run ----------------------------------------------------------------------------------------------
+
+
+def _write_params(directory: Path, name: str, values: Mapping[str, Any]) -> Path:
+    from pantilt_tools.launch.node import parameters_yaml
+
+    path = directory / f'{name}.yaml'
+    path.write_text(parameters_yaml(values), encoding='utf-8')
+    return path
+
+
+def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = False) -> list[Any]:
+    """The launch Nodes of the scenario, their parameter files written into ``directory``.
+
+    Args:
+        scenario: the scenario.
+        directory: where the parameter files go.
+        log: file the nodes' output is appended to.
+        live: wall clock (no sim time, no lock-step) instead of the simulator owning time.
+    """
+    from pantilt_tools.launch.graph import controller_node, disturbance_node, hardware_node, tracker_node
+
+    output = f'file:{log}'
+    sim = not live
+    hw = hardware_node(sim_time=sim, lockstep=sim, quiet=True)
+    tr = tracker_node(sim_time=sim, quiet=True)
+    # The type goes in the parameters file: `-p controller:=off` would reach the node as the YAML bool false.
+    ct = controller_node(sim_time=sim, quiet=True)
+    nodes = [
+        replace(
+            hw,
+            parameters=(*hw.parameters, _write_params(directory, 'hardware', hardware_parameters(scenario))),
+            output=output,
+        ),
+        replace(
+            tr,
+            parameters=(
+                *tr.parameters,
+                _write_params(directory, 'tracker', tracker_node_parameters(scenario)),
+            ),
+            output=output,
+        ),
+        replace(
+            ct,
+            parameters=(
+                *ct.parameters,
+                _write_params(directory, 'controller', controller_node_parameters(scenario)),
+            ),
+            output=output,
+        ),
+    ]
+    dist = disturbance_parameters(scenario)
+    if dist is not None:
+        dn = disturbance_node(sim_time=sim, quiet=True)
+        nodes.append(
+            replace(
+                dn, parameters=(*dn.parameters, _write_params(directory, 'disturbance', dist)), output=output
+            )
+        )
+    return nodes
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        text = path.read_text(encoding='utf-8', errors='replace').splitlines()
+    except OSError:
+        return ''
+    return '\n'.join(text[-lines:])
+
+
+def _call(node: Any, executor: Any, client: Any, request: Any, timeout_s: float) -> Any:
+    if not client.wait_for_service(timeout_sec=timeout_s):
+        raise GraphRunError(f'service {client.srv_name} not available after {timeout_s:g} s')
+    future = client.call_async(request)
+    executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+    if not future.done():
+        raise GraphRunError(f'service {client.srv_name}: no answer within {timeout_s:g} s')
+    return future.result()
+
+
+def _start_hardware(node: Any, executor: Any) -> None:
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+
+    client = node.create_client(ChangeState, '/hardware/change_state')
+    for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+        request = ChangeState.Request()
+        request.transition.id = transition
+        response = _call(node, executor, client, request, STARTUP_TIMEOUT_S)
+        if not response.success:
+            raise GraphRunError(f'hardware: lifecycle transition {transition} refused (see the node log)')
+
+
+def _wait_for_nodes(node: Any, executor: Any, names: set[str], launch: Any, deadline: float) -> None:
+    while True:
+        present = {name for name, _ in node.get_node_names_and_namespaces()}
+        if names <= present:
+            return
+        if launch.wait(0) is not None:
+            raise GraphRunError(f'a node exited during start-up: {launch.reason}')
+        if time.monotonic() > deadline:
+            raise GraphRunError(
+                f'start-up: nodes {sorted(names - present)} not discovered in {STARTUP_TIMEOUT_S:g} s'
+            )
+        executor.spin_once(timeout_sec=0.1)
+
+
+def run_graph(
+    scenario: Scenario,
+    *,
+    domain_id: int | None = None,
+    bag_dir: str | Path | None = None,
+    progress: TextIO | None = None,
+    log_dir: str | Path | None = None,
+) -> RunResult:
+    """Run ``scenario`` through the node graph in lock-step and score it.
+
+    Args:
+        scenario: what to run.
+        domain_id: ROS_DOMAIN_ID of the run (default: the environment's, else a free one).
+        bag_dir: record the run's topics (not the images) into this new rosbag2 (MCAP) directory.
+        progress: stream for progress lines (None: quiet).
+        log_dir: keep the nodes' output in ``log_dir/nodes.log`` (default: a temporary file, shown on
+            failure).
+
+    Raises:
+        GraphRunError: the graph failed (the message carries the tail of the nodes' log).
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from std_srvs.srv import SetBool
+
+    from pantilt_tools.launch import Launch, LaunchError, free_domain_id
+
+    if domain_id is None:
+        env = os.environ.get('ROS_DOMAIN_ID', '')
+        domain_id = int(env) if env.isdigit() else free_domain_id()
+    if bag_dir is not None and Path(bag_dir).exists():
+        raise GraphRunError(f'--bag: {bag_dir} exists: refusing to overwrite')
+    start_wall = time.perf_counter()
+    total = scenario.phases.total_s
+    control_on = scenario.phases.off_s
+    with tempfile.TemporaryDirectory(prefix='pantilt-graph-') as tmp:
+        tmp_path = Path(tmp)
+        logs = Path(log_dir) if log_dir else tmp_path
+        logs.mkdir(parents=True, exist_ok=True)
+        log = logs / 'nodes.log'
+        nodes = graph_nodes(scenario, tmp_path, str(log))
+        context = rclpy.Context()
+        rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        recorder = None
+        bag = None
+        diverged = False
+        loop_start, loop_wall = start_wall, 0.0
+        try:
+            launch = Launch(nodes, domain_id=domain_id, stdout=io.StringIO(), handle_signals=False)
+            with launch:
+                recorder = _Recorder(context, scenario.camera.image_sign)
+                node = recorder.node
+                executor = SingleThreadedExecutor(context=context)
+                executor.add_node(node)
+                names = {'hardware', 'tracker', 'controller'} | ({'disturbance'} if len(nodes) > 3 else set())
+                _wait_for_nodes(node, executor, names, launch, time.monotonic() + STARTUP_TIMEOUT_S)
+                enable = node.create_client(SetBool, '/controller/enable')
+                if not enable.wait_for_service(timeout_sec=STARTUP_TIMEOUT_S):
+                    raise GraphRunError('controller: ~/enable service not available')
+                if bag_dir is not None:
+                    from pantilt_tools.bags import BagRecorder
+
+                    bag = BagRecorder(node, bag_dir, topics=list(BAG_TOPICS)).start()
+                # let the subscriptions of every node match before time starts
+                for _ in range(10):
+                    executor.spin_once(timeout_sec=0.05)
+                _start_hardware(node, executor)
+                loop_start = time.perf_counter()
+                enable_future = None
+                next_report = 10.0
+                last_progress = (time.monotonic(), recorder.sim_time)
+                while recorder.sim_time < total:
+                    executor.spin_once(timeout_sec=0.05)
+                    now = time.monotonic()
+                    if launch.wait(0) is not None:
+                        raise GraphRunError(f'a node exited: {launch.reason}')
+                    if recorder.sim_time != last_progress[1]:
+                        last_progress = (now, recorder.sim_time)
+                    elif now - last_progress[0] > STALL_TIMEOUT_S:
+                        raise GraphRunError(
+                            f'sim time stalled at {recorder.sim_time:.2f} s for {STALL_TIMEOUT_S:g} s'
+                        )
+                    # Half a frame early: the switch lands (within a joint-state sample or two) before the
+                    # frame delivered at off_s, the first the harness runs the law on.
+                    early = 0.5 / scenario.camera.rate_hz
+                    if enable_future is None and recorder.sim_time >= control_on - early:
+                        enable_future = enable.call_async(SetBool.Request(data=True))
+                    if is_diverged(recorder.latest_error(), DIVERGENCE_LIMIT_RAD):
+                        diverged = True
+                        break
+                    if progress is not None and recorder.sim_time >= next_report:
+                        wall = time.perf_counter() - start_wall
+                        progress.write(
+                            f'  sim {recorder.sim_time:6.1f} / {total:g} s   wall {wall:5.1f} s'
+                            f'{"   control on" if enable_future is not None else ""}\n'
+                        )
+                        progress.flush()
+                        next_report += 10.0
+                if enable_future is not None and enable_future.done():
+                    response = enable_future.result()
+                    if response is not None and not response.success:
+                        raise GraphRunError(f'controller refused ~/enable: {response.message}')
+                loop_wall = time.perf_counter() - loop_start
+                # drain what is in flight
+                for _ in range(20):
+                    executor.spin_once(timeout_sec=0.01)
+                if bag is not None:
+                    bag.stop()
+                    bag = None
+        except (LaunchError, GraphRunError) as exc:
+            tail = _tail(log)
+            raise GraphRunError(f'{exc}' + (f'\n--- nodes log (tail) ---\n{tail}' if tail else '')) from None
+        finally:
+            if bag is not None:
+                bag.stop()
+            if recorder is not None:
+                recorder.node.destroy_node()
+            rclpy.try_shutdown(context=context)
+    full_scale = np.asarray(scenario.rig.torque_full_scale, dtype=float)
+    record = recorder.record(control_on, full_scale, diverged)
+    score = score_record(scenario, record)
+    result = RunResult(scenario, 'graph', score, record, time.perf_counter() - start_wall)
+    result.diagnostics = dict(recorder.diagnostics)
+    sim = record.end_s
+    result.diagnostics['runner'] = {
+        'startup_s': f'{loop_start - start_wall:.2f}',
+        'loop_wall_s': f'{loop_wall:.2f}',
+        'loop_real_time_factor': f'{sim / loop_wall:.2f}' if loop_wall > 0 else 'nan',
+    }
+    return result

@@ -1,0 +1,89 @@
+"""The scenario as node parameters (graph mode): what each node is told, without starting any node."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from pantilt_tools.experiment.graph import (
+    GraphRunError,
+    controller_node_parameters,
+    disturbance_parameters,
+    hardware_parameters,
+    tracker_node_parameters,
+)
+from pantilt_tools.experiment.scenario import scenario_from_mapping
+
+BASE = {
+    'name': 'g',
+    'seed': 7,
+    'phases': {'off_s': 10, 'on_s': 20, 'window_s': 5},
+    'disturbance': {
+        'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': 0.3}, {'amplitude_rad': 0.01, 'frequency_hz': 0.5}],
+        'pitch': [],
+        'ramp_s': 1.5,
+    },
+    'rig': {'m': [1000.0, 50000.0], 'dac_bits': 10, 'joint_state_rate_hz': 200.0},
+    'camera': {'rate_hz': 20, 'delay_frames': 2, 'focal_px': 700, 'occlusions': [[3, 4], [8, 9.5]]},
+    'controller': {'type': 'asc', 'preset': 'paper', 'params': {'eta': 0.5}},
+}
+
+
+def scenario(**changes):
+    return scenario_from_mapping({**BASE, **changes})
+
+
+def test_hardware_gets_rig_camera_timing_and_starts_unconfigured():
+    p = hardware_parameters(scenario())
+    assert p['autostart'] is False and p['seed'] == 7
+    assert p['lockstep_joint_states'] is True and p['lockstep_timeout_s'] >= 5.0
+    assert p['joint_state_rate_hz'] == 200.0 and p['integration_step_s'] <= 1.0 / 200.0
+    assert p['rig']['m'] == [1000.0, 50000.0] and p['rig']['dac_bits'] == 10
+    cam = p['camera']
+    assert cam['frame_rate_hz'] == 20.0 and cam['delay_frames'] == 2 and cam['focal_px'] == 700.0
+    assert cam['occlusions'] == [3.0, 4.0, 8.0, 9.5]
+    assert 'principal_point' not in cam and 'bank_frames' not in cam
+
+
+def test_tones_become_the_disturbance_nodes_tone_parameters():
+    p = disturbance_parameters(scenario())
+    assert p['waveform'] == 'tones' and p['tones'] == {'axes': ['yaw']}
+    assert p['yaw']['frequencies_hz'] == [0.3, 0.5]
+    assert p['yaw']['amplitudes_deg'] == pytest.approx([2.0, math.degrees(0.01)])
+    assert p['yaw']['phases_deg'] == [0.0, 0.0]
+    assert p['ramp_in_s'] == p['ramp_out_s'] == 1.5
+    assert p['stop_s'] == 0.0 and p['check_horizon_s'] >= 120.0
+
+
+def test_a_still_base_has_no_disturbance_node():
+    assert disturbance_parameters(scenario(disturbance={'yaw': [], 'pitch': []})) is None
+
+
+def test_sea_state_and_unsupported_mixes():
+    sea = {'kind': 'sea', 'rms_deg': 1.0, 'peak_frequency_hz': 0.3, 'n_tones': 16}
+    p = disturbance_parameters(scenario(disturbance={'yaw': [sea], 'pitch': [sea]}))
+    assert p['waveform'] == 'sea' and p['sea']['axes'] == ['pitch', 'yaw'] and p['sea']['n_tones'] == 16
+    mixed = {'yaw': [sea], 'pitch': [{'amplitude_deg': 1.0, 'frequency_hz': 0.4}]}
+    with pytest.raises(GraphRunError, match='tones or one sea state'):
+        disturbance_parameters(scenario(disturbance=mixed))
+
+
+def test_controller_starts_disabled_with_its_preset_and_overrides():
+    p = controller_node_parameters(scenario())
+    assert p['controller'] == 'asc' and p['preset'] == 'paper' and p['enabled'] is False
+    assert p['asc'] == {'eta': 0.5} and p['frame_rate_hz'] == 20.0 and p['image_sign'] == [1.0, -1.0]
+    off = controller_node_parameters(scenario(controller={'type': 'off'}))
+    assert off['controller'] == 'off' and 'asc' not in off and 'model_file' not in off
+
+
+def test_avc_gets_a_model_file_for_its_rate():
+    s = scenario(camera={'rate_hz': 10}, rig={}, controller={'type': 'avc', 'params': {'taps': 12}})
+    p = controller_node_parameters(s)
+    assert p['avc'] == {'taps': 12}
+    assert p['model_file'].endswith('.yaml') and '10hz' in p['model_file']
+
+
+def test_tracker_gets_plain_values():
+    p = tracker_node_parameters(scenario(tracker={'threshold_level': 100, 'mode': 'binary'}))
+    assert p['threshold_level'] == 100 and p['mode'] == 'binary'
