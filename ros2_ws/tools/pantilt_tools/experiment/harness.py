@@ -25,6 +25,7 @@ import numpy as np
 
 from pantilt_hw.plant import PanTiltPlant, RigParameters
 from pantilt_hw.scene import CameraParameters, TargetScene
+from pantilt_hw.seeding import simulator_seeds
 from stewart_disturbance.waveforms import AXES, BaseMotion
 
 _YAW = AXES.index('yaw')
@@ -179,12 +180,13 @@ def simulate(
     Returns:
         The trace of the run.
     """
-    rng = np.random.default_rng(config.seed)
-    plant = PanTiltPlant(config.rig, seed=int(rng.integers(2**31)))
+    plant_seed, scene_seed = simulator_seeds(config.seed)  # as the hardware node's sim driver does
+    rng = np.random.default_rng(scene_seed)  # the measurement noise when images are not rendered
+    plant = PanTiltPlant(config.rig, seed=plant_seed)
     scene = None
     fx = fy = cx = cy = 0.0
     if config.render:
-        scene = TargetScene(config.camera, seed=int(rng.integers(2**31)))
+        scene = TargetScene(config.camera, seed=scene_seed)
         k = scene.camera_info_k()
         fx, cx, fy, cy = k[0], k[2], k[4], k[5]
         if tracker is None:

@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike
 from pantilt_hw.drivers.base import DriverError, JointSample, PanTiltDriver
 from pantilt_hw.plant import PanTiltPlant, RigParameters
 from pantilt_hw.scene import CameraParameters, TargetScene
+from pantilt_hw.seeding import simulator_seeds
 
 #: The names of /sim/ground_truth, in order.
 GROUND_TRUTH_NAMES = ('pan_camera', 'pan_joint', 'pan_base', 'tilt_camera', 'tilt_joint', 'tilt_base')
@@ -203,9 +204,9 @@ class SimDriver(PanTiltDriver):
 
     # -- hooks ----------------------------------------------------------------------------------------
     def _do_open(self) -> None:
-        seeds = np.random.SeedSequence(self.seed).spawn(2)
-        self.plant = PanTiltPlant(self.rig, seed=int(seeds[0].generate_state(1)[0]))
-        self.scene = TargetScene(self.camera, seed=int(seeds[1].generate_state(1)[0]))
+        plant_seed, scene_seed = simulator_seeds(self.seed)
+        self.plant = PanTiltPlant(self.rig, seed=plant_seed)
+        self.scene = TargetScene(self.camera, seed=scene_seed)
 
     def _do_close(self) -> None:
         self.plant = None
