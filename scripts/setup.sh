@@ -19,7 +19,9 @@ mkdir -p "$stamp_dir"
 lock_hash=$(hash_of requirements.lock)
 if [ "$(cat "$stamp_dir/lock" 2>/dev/null)" != "$lock_hash" ]; then
   echo "setup: installing requirements.lock"
-  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.lock
+  # (this machine's pip configuration names index folders that may be absent: drop those warnings)
+  "$venv/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.lock 2>&1 \
+    | { grep -v "^WARNING: Location '.*' is ignored" || true; }
   echo "$lock_hash" > "$stamp_dir/lock"
 fi
 
@@ -32,7 +34,8 @@ make_command() {  # make_command NAME MODULE: a console script in the venv that 
 # pantilt_tools command (written by scripts/setup.sh)
 import sys
 from $2 import main
-sys.exit(main())
+if __name__ == '__main__':
+    sys.exit(main())
 CMD
   chmod +x "$venv/bin/$1"
 }

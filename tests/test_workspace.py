@@ -33,6 +33,9 @@ THIRD_PARTY_KEYS = {
     'mcap': 'python3-mcap',
     'setuptools': 'python3-setuptools',
 }
+# The workspace's own tools (ros2_ws/tools: the in-process harness): package tests may use them, package
+# code may not (a package must install without the workspace), so they are no package.xml key.
+WORKSPACE_TOOLS = {'pantilt_tools'}
 # ROS Python packages whose import name is their package name.
 ROS_MODULE = re.compile(r'.+_(msgs|srvs|interfaces)|rclpy|ament_index_python|rosidl_runtime_py')
 
@@ -163,6 +166,8 @@ def test_every_imported_dependency_is_declared(pkg):
 @pytest.mark.parametrize('pkg', PACKAGES)
 def test_every_test_import_is_declared(pkg):
     modules = imported_top_modules(sorted((SRC / pkg / 'test').rglob('*.py')))
+    for tool in WORKSPACE_TOOLS:
+        modules.pop(tool, None)
     needed = dependency_keys(modules, pkg)
     have = declared(pkg, 'exec_depend', 'depend', 'test_depend')
     missing = {k: sorted(v) for k, v in needed.items() if k not in have}

@@ -18,7 +18,13 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
+  <exec_depend>ament_index_python</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>rosgraph_msgs</test_depend>
+  <test_depend>pantilt_hw</test_depend>
+  <test_depend>stewart_disturbance</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -139,8 +139,9 @@ def run_jobs(
             if progress:
                 progress.step(_label(results[i]))
     else:
-        # fork is cheap and safe for the in-process harness; graph runs start node processes: spawn.
-        context = multiprocessing.get_context('spawn' if graph else 'fork')
+        # spawn, not fork: a caller may already run threads (rclpy, DDS, a test runner's), and a forked
+        # child of a threaded process can deadlock on a lock held by a thread that did not come along.
+        context = multiprocessing.get_context('spawn')
         with context.Pool(workers) as pool:
             futures = pool.imap_unordered(_indexed_run, list(enumerate(jobs)))
             for i, result in futures:
