@@ -8,7 +8,7 @@ Usage (in the sourced shell, from /work/main):
     python ros2_ws/bench/asc_sweep.py ablation    # what each ingredient of the default buys
     python ros2_ws/bench/asc_sweep.py custom      # tones off the 0.1 Hz grid
     python ros2_ws/bench/asc_sweep.py gain        # true m / nominal m̂₀
-    python ros2_ws/bench/asc_sweep.py relock      # occlusions during the on phase
+    python ros2_ws/bench/asc_sweep.py relock      # occlusions during the on phase, re-lock times
     python ros2_ws/bench/asc_sweep.py render      # one case with rendered images and the real tracker
     python ros2_ws/bench/asc_sweep.py long        # 600 s on: drift without the σ-modification
 
@@ -176,16 +176,28 @@ def section_gain() -> None:
         print(line(f'ratio {ratio:g}: yaw 0.5', run(p, (0.5,), (), rig=rig)))
 
 
+def settle_time(trace, start_s: float, bound_deg: float, until_s: float = math.inf) -> float:
+    """Time from ``start_s`` until |x| stays within ``bound_deg`` on both axes (up to ``until_s``), s."""
+    mask = (trace.t >= start_s) & (trace.t < until_s)
+    over = np.where(np.any(np.degrees(np.abs(trace.camera_angle[mask])) > bound_deg, axis=1))[0]
+    return float(trace.t[mask][over[-1]] - start_s + 0.01) if over.size else 0.0
+
+
 def section_relock() -> None:
-    """Occlusions during the on phase: freeze, zero torque, clean re-lock."""
-    p = preset('default')
-    for occ in (((60.0, 61.0),), ((60.0, 65.0),), ((50.0, 50.5), (70.0, 73.0), (85.0, 86.0))):
-        r = run(p, (0.5,), (), occlusions=occ)
-        tr = r['trace']
-        last = max(end for _, end in occ)
-        after = (tr.t >= last) & (tr.t < last + 5.0)
-        peak = np.degrees(np.max(np.abs(tr.camera_angle[after])))
-        print(line(f'occluded {occ}', r) + f'  max |x| 5 s after re-lock {peak:.4f} deg')
+    """Occlusions during the on phase: zero torque while lost, then the re-lock transient."""
+    variants = (('default', preset('default')), ('no re-lock phase', preset('default', relock_timeout_s=0.0)))
+    for name, p in variants:
+        print(f'# {name}: yaw 0.5 Hz, 10 frames/s; settle: from re-lock until |x| stays within the bound')
+        cases = (((60.0, 61.0),), ((60.0, 62.0),), ((60.0, 65.0),),
+                 ((50.0, 50.5), (70.0, 73.0), (85.0, 86.0)))
+        for occ in cases:
+            r = run(p, (0.5,), (), occlusions=occ)
+            tr = r['trace']
+            last = max(end for _, end in occ)
+            after = (tr.t >= last) & (tr.t < last + 5.0)
+            peak = np.degrees(np.max(np.abs(tr.camera_angle[after])))
+            settle = ', '.join(f'{b:g} deg {settle_time(tr, last, b):.1f} s' for b in (0.1, 0.03, 0.01))
+            print(line(f'occluded {occ}', r) + f'  max |x| 5 s after re-lock {peak:.2f} deg; settle {settle}')
 
 
 def section_render() -> None:

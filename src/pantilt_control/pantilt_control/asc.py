@@ -14,7 +14,10 @@ Per axis k, once per vision sample at its capture stamp t (x_d = 0 unless a refe
   frequency a rotation by arg P and a normalisation by |P|. This is the adaptive-feedforward / filtered-x
   insight that keeps the gradient right when that path is no longer the 1/(p + η/φ) of eq. 13.
 - while the target is lost (``found`` False or a NaN error) adaptation is frozen and the torque is zero;
-  the first sample after re-lock restarts the finite difference.
+  the first sample after re-lock restarts the finite difference. Then the re-lock transient (the loop
+  bringing back the angle the joint coasted to) runs with faster sliding gains λ_r, η_r, with ŵ and m̂
+  frozen and the frequency estimator not fed, until |x̃| has settled (``relock_*`` parameters); a gap in
+  the stamps (stale input) is handled like a loss.
 
 With ``basis='adaptive'`` the harmonics of a fixed fundamental are replaced by cosine/sine pairs placed on
 the disturbance frequencies estimated online from the base angle θ̂ = x̃ − q
@@ -105,10 +108,34 @@ class AscParameters:
         freq_max_hz: highest frequency searched, Hz.
         freq_min_amplitude_rad: a tone is accepted when its amplitude on some axis reaches this, rad.
         freq_relative_amplitude: … and this share of the strongest tone's amplitude, 1.
+        freq_max_gap_s: a hole longer than this in the estimator's samples (a target loss and its re-lock
+            transient) restarts its window, s; the basis keeps its frequencies until the window has
+            refilled ``freq_min_span_s``.
+        relock_lambda: λ of eq. 6 during the re-lock transient (after a target loss), 1/s (> 0).
+        relock_eta: η of eq. 9 during the re-lock transient, rad/s² (> 0); the boundary layer φ is kept.
+            The default pair (1.5, 1.5) puts the sampled loop's slowest pole at 0.925 per frame at 10
+            frames/s with one frame of delay (0.910 / 0.935 at half / double the nominal m), against 0.963
+            for the steady-state gains: the transient decays about twice as fast.
+        relock_settle_rad: the re-lock transient is over once |x̃| stays, on both axes and for
+            ``relock_settle_samples`` samples in a row, within this or within ``relock_settle_ratio`` times
+            the RMS of x̃ before the loss (whichever is larger), rad (≥ 0).
+        relock_settle_ratio: that multiple of the pre-loss RMS of x̃, 1 (≥ 0). It lets a loss that comes
+            before ŵ has converged end its transient at the level the loop had reached, so that learning
+            resumes at once.
+        relock_level_tau_s: time constant of the running mean square of x̃ behind the pre-loss RMS, s (> 0).
+        relock_settle_samples: samples in a row within ``relock_settle_rad`` that end the transient (≥ 1).
+        relock_timeout_s: longest re-lock transient, s (≥ 0; 0 = no re-lock phase: the steady-state gains
+            and the adaptation resume on the second sample after re-lock). During the transient ŵ and m̂
+            are frozen (the transient is the loop's answer to the state the joint coasted to, not the
+            disturbance the basis models) and the frequency estimator is not fed (eq. 5's angles then
+            differ from the joint angles by up to a few tenths of a degree at 10°-15°, which would show as
+            a spurious low-frequency tone).
+        gap_frames: two samples whose stamps are more than this many sampling periods apart are a gap (the
+            input was stale): no finite difference nor adaptation across it, and a re-lock after it (> 1).
     """
 
     sliding_lambda: float = 0.5
-    eta: float = 2.0
+    eta: float = 1.5
     phi: float = 1.0
     delta: float = 0.0
     m_hat0: tuple[float, float] = (2132.0, 79100.0)
@@ -139,6 +166,15 @@ class AscParameters:
     freq_max_hz: float = 1.2
     freq_min_amplitude_rad: float = 2.0e-4
     freq_relative_amplitude: float = 0.03
+    freq_max_gap_s: float = 1.0
+    relock_lambda: float = 1.5
+    relock_eta: float = 1.5
+    relock_settle_rad: float = 3.0e-4
+    relock_settle_ratio: float = 1.5
+    relock_level_tau_s: float = 2.0
+    relock_settle_samples: int = 5
+    relock_timeout_s: float = 10.0
+    gap_frames: float = 3.0
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -146,12 +182,13 @@ class AscParameters:
         Raises:
             AscError: a field out of range, naming the field and the reason.
         """
-        for name in ('sliding_lambda', 'eta', 'phi', 'q_inv', 'fundamental_hz'):
+        for name in ('sliding_lambda', 'eta', 'phi', 'q_inv', 'fundamental_hz', 'relock_lambda', 'relock_eta',
+                     'relock_level_tau_s'):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise AscError(f'{name}: must be finite and > 0, got {value!r}')
         for name in ('delta', 'sigma_w', 'sigma_m', 'derivative_tau_s', 'loop_delay_frames', 'model_damping',
-                     'model_actuator_lag_s'):
+                     'model_actuator_lag_s', 'relock_settle_rad', 'relock_settle_ratio', 'relock_timeout_s'):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
                 raise AscError(f'{name}: must be finite and >= 0, got {value!r}')
@@ -170,7 +207,10 @@ class AscParameters:
             raise AscError(f'basis: one of {BASIS_KINDS} expected, got {self.basis!r}')
         if self.regressor not in REGRESSORS:
             raise AscError(f'regressor: one of {REGRESSORS} expected, got {self.regressor!r}')
-        for name in ('n_terms', 'tone_slots', 'freq_drop_after'):
+        gap = self.gap_frames
+        if not (isinstance(gap, int | float) and math.isfinite(gap) and gap > 1.0):
+            raise AscError(f'gap_frames: must be finite and > 1, got {self.gap_frames!r}')
+        for name in ('n_terms', 'tone_slots', 'freq_drop_after', 'relock_settle_samples'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise AscError(f'{name}: must be an integer >= 1, got {value!r}')
@@ -200,6 +240,7 @@ class AscParameters:
             max_tones=self.tone_slots,
             min_amplitude=self.freq_min_amplitude_rad,
             relative_amplitude=self.freq_relative_amplitude,
+            max_gap_s=self.freq_max_gap_s,
         )
 
     def replace(self, **changes: Any) -> AscParameters:
@@ -225,6 +266,7 @@ class AscParameters:
 #: the same ideal adaptation time constant as the default (continuous loop: rate ≈ Q⁻¹/(η/φ) = 0.5 /s),
 #: ρ⁻¹ the same as the default's.
 PAPER = AscParameters(
+    relock_timeout_s=0.0,
     sliding_lambda=0.1,
     eta=10.0,
     phi=0.1,
@@ -572,6 +614,11 @@ class DacModulator:
         self._periodic_time: float | None = None
         self.hold_s: float | None = None
 
+    @property
+    def periodic_time(self) -> float | None:
+        """Time of the last periodic (joint-state) call, s (None before the first)."""
+        return self._periodic_time
+
     def quantise(self, u: ArrayLike) -> np.ndarray:
         """The D/A code nearest to ``u`` (N·m), as a torque (N·m)."""
         codes = np.clip(np.round(np.asarray(u, dtype=float) / self.lsb), self._code_min, self._code_max)
@@ -629,6 +676,7 @@ class AdaptiveSlidingController:
     Attributes:
         estimates: 'm_hat' (rad/s² per N·m), 'd_hat' (rad/s²), 's' (rad/s), 'u' (N·m) per axis [pan, tilt].
         lost_samples: number of samples with the target lost since the last reset.
+        relocks: number of re-lock phases started since the last reset.
     """
 
     def __init__(self, params: AscParameters | None = None) -> None:
@@ -647,6 +695,7 @@ class AdaptiveSlidingController:
         )
         self._path: SlidingPath | None = None
         self._modulator = DacModulator(p.dac_bits, p.dac_full_scale) if p.dac_bits > 0 else None
+        self._relock_params = p.replace(sliding_lambda=p.relock_lambda, eta=p.relock_eta)
         self.reset()
 
     # -- protocol ------------------------------------------------------------------------------------
@@ -670,6 +719,12 @@ class AdaptiveSlidingController:
             self._modulator.reset()
         self.lost_samples = 0
         self.samples = 0
+        self.relocks = 0
+        self._locked = False   # a found sample has been used since the reset
+        self._lost = False     # target lost (or a gap in the input) since the last found sample
+        self._relock_start: float | None = None   # capture stamp of the re-lock, while the transient lasts
+        self._settled = 0
+        self._level_ms: np.ndarray | None = None   # running mean square of x̃ (rad²), held while re-locking
         self.estimates: dict[str, np.ndarray] = {
             'm_hat': self.m_hat.copy(),
             'd_hat': np.zeros(N_AXES),
@@ -720,6 +775,12 @@ class AdaptiveSlidingController:
         dt = None if self._prev_t is None else t - self._prev_t
         self._prev_t = t
         self.samples += 1
+        if dt is not None and self._period_estimate is not None and dt > p.gap_frames * self._period_estimate:
+            # A gap in the input (stale vision): nothing is differenced or adapted across it, and the
+            # sampling period estimate is left alone; the next sample is handled as a re-lock.
+            dt = None
+            self._prev_error = None
+            self._lost = self._lost or self._locked
         if dt is not None:
             self._track_period(dt)
         if self._adaptive is not None:
@@ -729,11 +790,21 @@ class AdaptiveSlidingController:
             # Lost target: zero torque, frozen adaptation, restart the finite difference on re-lock.
             self.lost_samples += 1
             self._prev_error = None
+            self._lost = self._lost or self._locked
+            self._relock_start = None
             self._u = np.zeros(N_AXES)
             self.estimates['u'] = self._u.copy()
             if self._modulator is not None:
                 self._modulator.reset()
             return self._u.copy()
+        if self._lost and p.relock_timeout_s > 0.0:
+            self._relock_start = t
+            self._settled = 0
+            self.relocks += 1
+        self._lost = False
+        self._locked = True
+        relocking = self._relock_start is not None
+        gains = self._relock_params if relocking else p
         x_tilde = error - x_d
         first = self._prev_error is None or dt is None
         if first:
@@ -746,19 +817,23 @@ class AdaptiveSlidingController:
             else:
                 self._rate = raw
         self._prev_error = x_tilde
-        if self._estimator is not None and np.all(np.isfinite(joint_angle)):
+        if self._estimator is not None and not relocking and np.all(np.isfinite(joint_angle)):
             self._estimator.add(t, error - joint_angle)
             if self._estimator.poll(t):
                 self._place_tones(self._estimator.frequencies_hz)
         z = self._basis_vector(t)
-        s = sliding_surface(x_tilde, self._rate, p.sliding_lambda)
+        s = sliding_surface(x_tilde, self._rate, gains.sliding_lambda)
         d_hat = self.w_hat @ z
-        u = control_law(s, self._rate, d_hat, self.m_hat, p, x_d_accel)
+        u = control_law(s, self._rate, d_hat, self.m_hat, gains, x_d_accel)
         limit = np.asarray(p.torque_limit)
         u = np.where(limit > 0.0, np.clip(u, -limit, limit), u)
         if not np.all(np.isfinite(u)):
             u = np.zeros(N_AXES)
-        if not first:
+        if relocking:
+            self._relock_progress(t, x_tilde)
+        else:
+            self._track_level(x_tilde, dt)
+        if not relocking and not first:
             # Adaptation on the sample just used (s_k, z_k, u_k), at the measured period.
             if p.adapt_weights:
                 self.w_hat = update_weights(self.w_hat, self._regressor(z), s, dt, p.q_inv, p.sigma_w)
@@ -778,9 +853,40 @@ class AdaptiveSlidingController:
             return self._u.copy()
         period = self._period_estimate or 0.0
         now = t + self.params.loop_delay_frames * period
+        last = self._modulator.periodic_time
+        if last is not None:
+            # Never more than one hold past the last joint-state call: a sample handled sooner after its
+            # capture than the delay assumes (no vision latency) must not credit a hold that has not
+            # happened, which would put the modulator's error out of step with the outputs.
+            now = min(now, last + (self._modulator.hold_s or 0.01))
         return self._modulator.step(now, held, self._u, periodic=False)
 
+    @property
+    def relocking(self) -> bool:
+        """True while the re-lock transient after a target loss lasts (recovery gains, adaptation frozen)."""
+        return self._relock_start is not None
+
     # -- internals -----------------------------------------------------------------------------------
+    def _relock_progress(self, t: float, x_tilde: np.ndarray) -> None:
+        """End the re-lock transient once |x̃| has settled (or at the timeout); it ends after this sample."""
+        p = self.params
+        bound = p.relock_settle_rad
+        if self._level_ms is not None:
+            bound = max(bound, p.relock_settle_ratio * math.sqrt(float(np.max(self._level_ms))))
+        self._settled = self._settled + 1 if np.all(np.abs(x_tilde) <= bound) else 0
+        assert self._relock_start is not None
+        if self._settled >= p.relock_settle_samples or t - self._relock_start >= p.relock_timeout_s - 1e-9:
+            self._relock_start = None
+
+    def _track_level(self, x_tilde: np.ndarray, dt: float | None) -> None:
+        """Running mean square of x̃ per axis (rad²), the level a re-lock transient has to get back to."""
+        if self._level_ms is None or dt is None:
+            if self._level_ms is None:
+                self._level_ms = x_tilde**2
+            return
+        a = 1.0 - math.exp(-dt / self.params.relock_level_tau_s)
+        self._level_ms = self._level_ms + a * (x_tilde**2 - self._level_ms)
+
     @property
     def frequencies_hz(self) -> np.ndarray:
         """Frequencies of the basis pairs now in use, Hz (active ones only for the adaptive basis)."""

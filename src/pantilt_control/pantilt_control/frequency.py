@@ -48,6 +48,11 @@ class FrequencyEstimatorParameters:
         relative_amplitude: smallest accepted amplitude as a share of the strongest tone's, 1 (0 … 1).
         min_sample_interval_s: samples closer than this to the last one kept are skipped (decimation for
             fast cameras: about 10 samples/s are plenty below ``max_hz``), s (≥ 0).
+        max_gap_s: a sample more than this after the previous one restarts the window (the samples before
+            the gap are dropped), s (> ``min_sample_interval_s``). A window with a hole in it (a target
+            loss and its re-lock transient) lets the fit trade phase across the hole for frequency and
+            report spurious tones; the window refills in ``min_span_s`` and the caller keeps its last
+            frequencies meanwhile.
     """
 
     window_s: float = 20.0
@@ -59,6 +64,7 @@ class FrequencyEstimatorParameters:
     min_amplitude: float = 2.0e-4
     relative_amplitude: float = 0.03
     min_sample_interval_s: float = 0.09
+    max_gap_s: float = 1.0
 
     def __post_init__(self) -> None:
         """Validate the fields.
@@ -83,6 +89,11 @@ class FrequencyEstimatorParameters:
         interval = self.min_sample_interval_s
         if not (math.isfinite(interval) and 0.0 <= interval < self.min_span_s):
             raise FrequencyError(f'freq min_sample_interval_s: must be in [0, min_span_s), got {interval!r}')
+        if not (math.isfinite(self.max_gap_s) and self.max_gap_s > interval):
+            raise FrequencyError(
+                f'freq max_gap_s: must be finite and > min_sample_interval_s ({interval}), '
+                f'got {self.max_gap_s!r}'
+            )
         if not 0.0 <= self.relative_amplitude <= 1.0:
             raise FrequencyError(
                 f'freq relative_amplitude: must be in [0, 1], got {self.relative_amplitude!r}'
@@ -218,6 +229,7 @@ class FrequencyEstimator:
         self._next_estimate: float | None = None
         self.latest: ToneEstimate | None = None
         self.estimates_made = 0
+        self.restarts = 0
 
     @property
     def frequencies_hz(self) -> np.ndarray:
@@ -225,12 +237,19 @@ class FrequencyEstimator:
         return np.zeros(0) if self.latest is None else self.latest.frequencies_hz.copy()
 
     def add(self, t: float, y: ArrayLike) -> None:
-        """Add one sample ``y`` (channels,) at time ``t`` (s); non-finite or early samples are ignored."""
+        """Add one sample ``y`` (channels,) at time ``t`` (s); non-finite or early samples are ignored.
+
+        A sample more than ``max_gap_s`` after the previous one starts the window afresh.
+        """
         value = np.asarray(y, dtype=float).reshape(self.channels)
         if not (math.isfinite(t) and np.all(np.isfinite(value))):
             return
         if self._t and t < self._t[-1] + max(self.params.min_sample_interval_s, 1e-12):
             return
+        if self._t and t - self._t[-1] > self.params.max_gap_s:
+            self._t.clear()
+            self._y.clear()
+            self.restarts += 1
         self._t.append(float(t))
         self._y.append(value)
         while self._t and self._t[0] < t - self.params.window_s:

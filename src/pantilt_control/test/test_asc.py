@@ -139,8 +139,9 @@ def test_controller_three_samples_by_hand():
     assert set(c.estimates) == {'m_hat', 'd_hat', 's', 'u'}
 
 
-def test_lost_target_freezes_adaptation_zero_torque_and_relocks_cleanly():
-    c = AdaptiveSlidingController(hand_params())
+def _lose_and_relock(params):
+    """Five found samples, a lost one and a NaN one, then the re-lock sample; returns (c, ŵ, m̂, x̃, u)."""
+    c = AdaptiveSlidingController(params)
     for k in range(5):
         c.update(0.1 * k, np.array([0.01 * k, -0.01 * k]), np.zeros(2), True)
     w, m = c.w_hat.copy(), c.m_hat.copy()
@@ -152,15 +153,86 @@ def test_lost_target_freezes_adaptation_zero_torque_and_relocks_cleanly():
     np.testing.assert_array_equal(c.w_hat, w)
     np.testing.assert_array_equal(c.m_hat, m)
     assert c.lost_samples == 2
-    # re-lock: the finite difference restarts (x̃' = 0, no jump from the stale sample), no adaptation yet
     e = np.array([0.02, -0.01])
     u = c.update(0.7, e, np.zeros(2), True)
+    return c, w, m, e, u
+
+
+def test_lost_target_zero_torque_then_relock_with_recovery_gains_and_frozen_adaptation():
+    p = hand_params(relock_lambda=2.0, relock_eta=0.3, relock_settle_rad=1e-3, relock_settle_samples=2,
+                    relock_settle_ratio=0.0, relock_timeout_s=5.0)
+    c, w, m, e, u = _lose_and_relock(p)
+    # re-lock: the finite difference restarts (x̃' = 0) and the recovery gains λ_r = 2, η_r = 0.3 act
+    assert c.relocking and c.relocks == 1
     d_hat = c.estimates['d_hat']
+    np.testing.assert_allclose(c.estimates['s'], 2.0 * e)
+    np.testing.assert_allclose(u, (-d_hat - 0.3 * np.clip(2.0 * e / 0.1, -1, 1)) / m)
+    # adaptation stays frozen while the error is outside the settle bound ...
+    c.update(0.8, e, np.zeros(2), True)
+    rate = np.zeros(2)
+    np.testing.assert_allclose(c.estimates['s'], rate + 2.0 * e)
+    np.testing.assert_array_equal(c.w_hat, w)
+    np.testing.assert_array_equal(c.m_hat, m)
+    # ... and ends after two samples in a row within it; the sample after that adapts, with λ again
+    small = np.array([5e-4, -5e-4])
+    c.update(0.9, small, np.zeros(2), True)
+    assert c.relocking
+    c.update(1.0, small, np.zeros(2), True)
+    assert not c.relocking
+    np.testing.assert_array_equal(c.w_hat, w)
+    c.update(1.1, small, np.zeros(2), True)
+    np.testing.assert_allclose(c.estimates['s'], 0.5 * small)
+    assert np.any(c.w_hat != w) and np.any(c.m_hat != m)
+
+
+def test_relock_ends_at_the_timeout_when_the_error_does_not_settle():
+    p = hand_params(relock_settle_rad=1e-6, relock_settle_ratio=0.0, relock_timeout_s=0.3)
+    c, w, _, e, _ = _lose_and_relock(p)
+    for k, t in enumerate((0.8, 0.9, 1.0)):
+        assert c.relocking, k
+        c.update(t, e, np.zeros(2), True)
+    assert not c.relocking
+    np.testing.assert_array_equal(c.w_hat, w)
+    c.update(1.1, e, np.zeros(2), True)
+    assert np.any(c.w_hat != w)
+
+
+def test_relock_bound_follows_the_pre_loss_error_level():
+    """A loss before ŵ has converged: the transient ends once back at ratio × the pre-loss RMS."""
+    p = hand_params(relock_settle_rad=1e-6, relock_settle_ratio=2.0, relock_settle_samples=2,
+                    relock_level_tau_s=1e-3, relock_timeout_s=100.0)
+    c, *_ = _lose_and_relock(p)   # last found sample before the loss: |x̃| = 0.04 → bound 0.08
+    for t, level, relocking_after in ((0.8, 0.09, True), (0.9, 0.07, True), (1.0, 0.07, False)):
+        c.update(t, np.array([level, -level]), np.zeros(2), True)
+        assert c.relocking is relocking_after, t
+
+
+def test_relock_phase_off_restores_the_plain_restart():
+    c, w, m, e, u = _lose_and_relock(hand_params(relock_timeout_s=0.0))
+    assert not c.relocking and c.relocks == 0
     np.testing.assert_allclose(c.estimates['s'], 0.5 * e)
-    np.testing.assert_allclose(u, (-d_hat - 0.2 * np.clip(0.5 * e / 0.1, -1, 1)) / m)
+    np.testing.assert_allclose(u, (-c.estimates['d_hat'] - 0.2 * np.clip(0.5 * e / 0.1, -1, 1)) / m)
     np.testing.assert_array_equal(c.w_hat, w)
     c.update(0.8, e, np.zeros(2), True)
-    assert np.any(c.w_hat != w)  # and adapts again from the next sample
+    assert np.any(c.w_hat != w)  # adapts again from the next sample
+
+
+def test_a_gap_in_the_stamps_is_not_differenced_nor_adapted_across():
+    p = hand_params(relock_timeout_s=0.0)
+    c = AdaptiveSlidingController(p)
+    for k in range(5):
+        c.update(0.1 * k, np.array([0.01 * k, -0.01 * k]), np.zeros(2), True)
+    w, period = c.w_hat.copy(), c._period_estimate
+    e = np.array([0.3, -0.3])
+    c.update(0.4 + 3.5, e, np.zeros(2), True)   # 35 frames later (stale vision)
+    np.testing.assert_allclose(c.estimates['s'], 0.5 * e)   # x̃' = 0: no difference over 3.5 s
+    np.testing.assert_array_equal(c.w_hat, w)
+    assert c._period_estimate == period
+    with_relock = AdaptiveSlidingController(hand_params())
+    for k in range(5):
+        with_relock.update(0.1 * k, np.array([0.01 * k, -0.01 * k]), np.zeros(2), True)
+    with_relock.update(3.9, e, np.zeros(2), True)
+    assert with_relock.relocking
 
 
 def test_repeated_or_old_stamp_keeps_the_command():
@@ -231,6 +303,19 @@ def test_dac_modulator_same_instant_calls_in_either_order():
     np.testing.assert_allclose(results[0], results[1])
 
 
+def test_update_without_vision_latency_does_not_credit_a_hold_ahead_of_the_joint_states():
+    """The node may run a frame at its capture instant (no delay): the output stays the code of u."""
+    c = AdaptiveSlidingController(preset('default'))
+    for k in range(1, 6):
+        t = 0.1 * k
+        for i in range(10):
+            c.inner_command(t - 0.1 + 0.01 * (i + 1), np.zeros(2), np.zeros(2))
+        out = c.update(t, np.array([0.01, 0.01]), np.zeros(2), True)
+        lsb = c._modulator.lsb
+        assert np.all(np.abs(out - c._u) <= 2.0 * lsb), k
+    np.testing.assert_allclose(c.inner_command(0.51, np.zeros(2), np.zeros(2)), out)
+
+
 # -- the sampled-loop model --------------------------------------------------------------------------------
 def test_path_model_reduces_to_eq13_in_the_continuous_limit():
     p = AscParameters(sliding_lambda=1.0, eta=0.5, phi=0.1, loop_delay_frames=0.0, model_damping=0.0,
@@ -272,6 +357,15 @@ def test_paper_gains_are_unstable_at_10_hz_with_one_frame_delay_and_defaults_are
         ({'dac_bits': 40}, 'dac_bits'),
         ({'torque_limit': (-1.0, 0.0)}, 'torque_limit'),
         ({'freq_max_hz': 0.01}, 'max_hz'),
+        ({'freq_max_gap_s': 0.05}, 'max_gap_s'),
+        ({'relock_lambda': 0.0}, 'relock_lambda'),
+        ({'relock_eta': -1.0}, 'relock_eta'),
+        ({'relock_settle_rad': -1e-3}, 'relock_settle_rad'),
+        ({'relock_settle_ratio': math.nan}, 'relock_settle_ratio'),
+        ({'relock_level_tau_s': 0.0}, 'relock_level_tau_s'),
+        ({'relock_settle_samples': 0}, 'relock_settle_samples'),
+        ({'relock_timeout_s': -1.0}, 'relock_timeout_s'),
+        ({'gap_frames': 1.0}, 'gap_frames'),
     ],
 )
 def test_parameters_rejected_with_field_name(changes, field):
@@ -320,3 +414,19 @@ def test_closed_loop_default_attenuates_an_off_grid_tone_on_the_reference_rig():
 def test_closed_loop_paper_preset_diverges_at_10_hz():
     trace, _, _ = _closed_loop(ASC_PRESETS['paper'], [0.5], on_s=5.0)
     assert trace.diverged and trace.diverged_at_s < 10.0 + 2.0
+
+
+def test_closed_loop_relocks_within_seconds_after_a_two_second_occlusion():
+    """Yaw 0.5 Hz, converged, target hidden 50-52 s (zero torque: the joint coasts several degrees)."""
+    from pantilt_tools.experiment.harness import LoopConfig, simulate
+    from stewart_disturbance.waveforms import BaseMotion
+
+    motion = BaseMotion.from_config({'ramp_s': 2.0, 'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': 0.5}]})
+    config = LoopConfig(off_s=10.0, on_s=60.0, render=False, seed=2, occlusions=((50.0, 52.0),))
+    trace = simulate(config, motion, AdaptiveSlidingController(ASC_PRESETS['default']))
+    yaw = np.degrees(np.abs(trace.camera_angle[:, 0]))
+    assert not trace.diverged
+    assert np.max(yaw[(trace.t >= 50.0) & (trace.t < 53.0)]) > 3.0      # the loss really hurts
+    assert np.max(yaw[(trace.t >= 45.0) & (trace.t < 50.0)]) < 0.05     # converged before it
+    assert np.max(yaw[trace.t >= 52.0 + 8.0]) < 0.05                    # back within 8 s of re-lock
+    assert np.max(yaw[(trace.t >= 52.0 + 5.0) & (trace.t < 60.0)]) < 0.3  # most of the way within 5 s

@@ -98,6 +98,25 @@ def test_streaming_estimator_ignores_bad_samples_and_resets():
     assert len(est._t) == 0 and est.frequencies_hz.size == 0
 
 
+def test_a_hole_in_the_samples_restarts_the_window_and_the_last_estimate_is_kept():
+    """A 12-s hole (loss + re-lock transient): no estimate until min_span_s of fresh data."""
+    params = FrequencyEstimatorParameters(window_s=20.0, update_interval_s=1.0, min_span_s=6.0, max_gap_s=1.0)
+    est = FrequencyEstimator(params, channels=1)
+    rng = np.random.default_rng(3)
+    times = [0.1 * k for k in range(300)] + [42.0 + 0.1 * k for k in range(100)]   # 30-42 s missing
+    made = []
+    for t in times:
+        est.add(t, [tones(t, [(2 * DEG, 0.5, 0.0)]) + rng.normal(0, NOISE_RAD)])
+        if est.poll(t):
+            made.append((t, est.frequencies_hz))
+    assert est.restarts == 1
+    before = [t for t, _ in made if t < 30.0]
+    after = [t for t, _ in made if t >= 42.0]
+    assert after and after[0] >= 42.0 + 6.0 - 1e-9   # refilled min_span_s first
+    assert est._t[0] >= 42.0                          # nothing from before the hole
+    assert before and all(f.size == 1 and abs(f[0] - 0.5) < 1e-3 for _, f in made)
+
+
 @pytest.mark.parametrize(
     'kwargs, field',
     [
@@ -109,6 +128,8 @@ def test_streaming_estimator_ignores_bad_samples_and_resets():
         ({'max_tones': 0}, 'max_tones'),
         ({'min_amplitude': -1e-3}, 'min_amplitude'),
         ({'relative_amplitude': 1.5}, 'relative_amplitude'),
+        ({'max_gap_s': 0.05}, 'max_gap_s'),
+        ({'max_gap_s': math.inf}, 'max_gap_s'),
     ],
 )
 def test_parameters_rejected(kwargs, field):
