@@ -12,7 +12,16 @@ Per axis, once per vision frame n (Fig. 3 of the paper, in the internal-model fo
   clipped to ±command_limit_rad;
 - filtered reference ``x̄(n) = (Ŝ·x)(n)`` (eq. 27);
 - update (eq. 26) ``w(n+1) = (1 − γ)·w(n) − μ(n)·x̄(n)·e(n)``, with x̄(n) the vector of the last L filtered
-  references, leakage γ, and μ(n) = μ (plain LMS, the paper) or μ/(ε + ‖x̄(n)‖²) (normalised LMS).
+  references, leakage γ, and μ(n) = μ (plain LMS, the paper) or μ/(ε + ‖x̄(n)‖²) (normalised LMS);
+  or, ``algorithm='newton'`` (the default), ``w(n+1) = (1 − γ)·w(n) − μ·(R̂(n) + δ(n)·I)⁻¹·x̄(n)·e(n)``:
+  the same gradient, preconditioned by the inverse of R̂, the running autocorrelation matrix of x̄
+  (Newton-LMS), with δ = β·tr(R̂)/L + ε.
+
+Why Newton: with one scalar normalisation every component of the disturbance converges at a rate set by
+its share of the power of x̄; a tone 0.15 times as large as another (the c_d coupling brings 15 % of the
+other axis's tones in) converged 44 times slower than the large one, a time constant of 90 s (docs/avc.md:
+the off-harmonic scenario's yaw, 21 dB). The preconditioner gives every eigen-direction of R̂ whose power
+is well above δ about the same rate μ (μ·λ/(λ + δ)), whatever its amplitude.
 
 Sign: with e = d + S·u the gradient of e²/2 with respect to w is +x̄·e, so the step that converges is
 ``−μ·x̄·e``. The paper's ``+η·x̄·e`` is the same law written for an error of the opposite sign (reference
@@ -34,12 +43,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg import cho_factor, cho_solve
 
 from pantilt_control.inner_loop import InnerLoopParameters, InnerPositionLoop
 from pantilt_control.sysid import ArxModel
 
 N_AXES = 2
-ALGORITHMS = ('lms', 'nlms')
+ALGORITHMS = ('lms', 'nlms', 'newton')
 REFERENCES = ('model', 'joint')
 
 
@@ -52,15 +62,20 @@ class AvcParameters:
     """Parameters of the feedback FxLMS controller (both axes).
 
     Attributes:
-        algorithm: 'lms' (the paper's eq. 26) or 'nlms' (normalised step).
+        algorithm: 'lms' (the paper's eq. 26), 'nlms' (normalised step) or 'newton' (step preconditioned by
+            the inverse autocorrelation matrix of the filtered reference, every direction at rate μ).
         taps: FIR length L of w(n), taps.
         tap_spacing: frames between two taps D (w acts on x(n), x(n−D), …, x(n−(L−1)D)); 0 = one tap per
             0.1 s (round(0.1 s × frame rate), at least 1), which keeps the filter's span and conditioning
             the same at any frame rate.
         step_size: μ per tap period (the update of every frame uses μ/D): 1/rad² for 'lms',
-            dimensionless (0 < μ < 2) for 'nlms'.
+            dimensionless (0 < μ < 2) for 'nlms' and (0 < μ < 1) for 'newton' (the rate of every mode).
         leakage: γ, fraction of w forgotten per tap period (γ/D per frame), 1 (0 = none).
-        regularisation: ε of the NLMS normalisation, rad².
+        regularisation: ε of the NLMS normalisation and of δ (newton), rad².
+        newton_regularisation: β, 'newton' only: δ = β·tr(R̂)/L + ε; directions of R̂ with less power than
+            δ adapt slower (rate μ·λ/(λ + δ)), which keeps noise-only directions still, 1.
+        correlation_frames: 'newton' only: time constant of the exponential average R̂, in tap periods
+            (a cumulative mean until that many have passed).
         reference: 'model' (x = e − Ŝ·u, the paper) or 'joint' (x = e − q, the measured base angle).
         command_limit_rad: clip of u (the joint-angle reference), rad.
         adapt: adapt w (False: run with the current, e.g. zero, weights).
@@ -71,12 +86,14 @@ class AvcParameters:
         saturation_frames: this many consecutive clipped commands are divergence, frames.
     """
 
-    algorithm: str = 'nlms'
+    algorithm: str = 'newton'
     taps: int = 64
     tap_spacing: int = 0
-    step_size: float = 0.1
+    step_size: float = 0.02
     leakage: float = 1e-6
     regularisation: float = 1e-9
+    newton_regularisation: float = 1.0
+    correlation_frames: int = 128
     reference: str = 'model'
     command_limit_rad: float = 0.2
     adapt: bool = True
@@ -100,6 +117,11 @@ class AvcParameters:
             raise AvcError(f'step_size: non-negative finite value expected, got {self.step_size!r}')
         if self.algorithm == 'nlms' and self.step_size >= 2.0:
             raise AvcError(f'step_size: NLMS needs μ < 2, got {self.step_size!r}')
+        if self.algorithm == 'newton' and self.step_size >= 1.0:
+            raise AvcError(f'step_size: Newton-LMS needs μ < 1, got {self.step_size!r}')
+        if not (math.isfinite(self.newton_regularisation) and self.newton_regularisation > 0.0):
+            raise AvcError(
+                f'newton_regularisation: positive finite value expected, got {self.newton_regularisation!r}')
         if not 0.0 <= self.leakage < 1.0:
             raise AvcError(f'leakage: 0 ≤ γ < 1 expected, got {self.leakage!r}')
         positive = ('regularisation', 'command_limit_rad', 'divergence_weight_norm', 'divergence_ratio',
@@ -108,7 +130,7 @@ class AvcParameters:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise AvcError(f'{name}: positive finite value expected, got {value!r}')
-        for name in ('baseline_frames', 'saturation_frames'):
+        for name in ('baseline_frames', 'saturation_frames', 'correlation_frames'):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise AvcError(f'{name}: a positive integer expected, got {value!r}')
@@ -118,6 +140,11 @@ AVC_PRESETS: dict[str, AvcParameters] = {
     # Section 4: plain LMS, learning rate 1e-4 (here in 1/rad², errors in radians), no leakage.
     'paper': AvcParameters(algorithm='lms', step_size=1e-4, leakage=0.0),
     'default': AvcParameters(),
+    # The previous default (until the off-harmonic follow-up): NLMS, μ = 0.1.
+    'nlms': AvcParameters(algorithm='nlms', step_size=0.1),
+    # Broadband (sea-state) base motion: a lighter Newton regularisation resolves more of the spectrum
+    # (sea-state 24–26 dB instead of 15 dB) at 1–12 dB of the tonal floor (docs/avc.md).
+    'broadband': AvcParameters(newton_regularisation=0.01),
 }
 
 
@@ -170,9 +197,13 @@ class _Axis:
         self.model = model
         self.spacing = spacing
         span = (params.taps - 1) * spacing + 1
+        self.span = span
         self.w = np.zeros(params.taps)
         self.x = np.zeros(span)              # x(n), x(n−1), …; the taps use every spacing-th
         self.xbar = np.zeros(span)           # x̄(n), x̄(n−1), …
+        self.r_hat = np.zeros((params.taps, params.taps))   # R̂, the autocorrelation of the x̄ tap vector
+        self.r_count = 0                     # frames averaged into R̂
+        self.r_factor: tuple[np.ndarray, bool] | None = None   # Cholesky of R̂ + δI, once per tap period
         self.s_u = _Iir(model)               # Ŝ·u
         self.s_x = _Iir(model)               # Ŝ·x (eq. 27)
         self.warmup = span + model.delay + len(model.b)
@@ -194,6 +225,9 @@ class _Axis:
         self.xbar[:] = 0.0
         self.s_x.reset()
         self.valid = 0
+        self.r_hat[:] = 0.0
+        self.r_count = 0
+        self.r_factor = None
 
 
 class FeedbackAvc:
@@ -333,14 +367,18 @@ class FeedbackAvc:
         ax.frames += 1
         self._watch_error(ax, e)
         xbar_taps = ax.xbar[::ax.spacing]
+        if p.algorithm == 'newton' and ax.valid > ax.warmup - ax.span:   # x̄ valid: R̂ fills while x̄ does
+            self._update_correlation(ax, xbar_taps)
         if p.adapt and not ax.diverged and ax.valid >= ax.warmup:
             # μ and γ are given per tap period: an update every frame takes 1/D of them
             if p.algorithm == 'nlms':
-                mu = p.step_size / ax.spacing / (p.regularisation + float(xbar_taps @ xbar_taps))
+                gradient = xbar_taps / (p.regularisation + float(xbar_taps @ xbar_taps))
+            elif p.algorithm == 'newton':
+                gradient = cho_solve(ax.r_factor, xbar_taps, check_finite=False)
             else:
-                mu = p.step_size / ax.spacing
+                gradient = xbar_taps
             ax.w *= 1.0 - p.leakage / ax.spacing
-            ax.w -= mu * e * xbar_taps   # eq. 26 with the sign that descends e² (module docstring)
+            ax.w -= (p.step_size / ax.spacing) * e * gradient   # eq. 26, the sign that descends e² (above)
         if not ax.diverged and float(np.linalg.norm(ax.w)) > p.divergence_weight_norm:
             self._declare_divergence(
                 ax, f'weight norm {np.linalg.norm(ax.w):.3g} > {p.divergence_weight_norm:g}')
@@ -357,6 +395,20 @@ class FeedbackAvc:
             ax.saturated_run = 0
         ax.s_u.push(u, s_u)
         return u
+
+    def _update_correlation(self, ax: _Axis, xbar_taps: np.ndarray) -> None:
+        """R̂ ← R̂ + α(x̄x̄ᵀ − R̂) (α = 1/count, then 1/(correlation_frames·D)); R̂ + δI factored every D frames."""
+        p = self.params
+        ax.r_count += 1
+        alpha = 1.0 / min(ax.r_count, p.correlation_frames * ax.spacing)
+        ax.r_hat += alpha * (np.outer(xbar_taps, xbar_taps) - ax.r_hat)
+        if ax.r_count % ax.spacing == 0 or ax.r_count == 1:
+            delta = p.newton_regularisation * float(np.trace(ax.r_hat)) / p.taps + p.regularisation
+            try:
+                ax.r_factor = cho_factor(ax.r_hat + delta * np.eye(p.taps), check_finite=False)
+            except np.linalg.LinAlgError:   # rounding made R̂ + δI indefinite (a tiny β): regularise more
+                delta = float(np.trace(ax.r_hat)) / p.taps + p.regularisation
+                ax.r_factor = cho_factor(ax.r_hat + delta * np.eye(p.taps), check_finite=False)
 
     def _watch_error(self, ax: _Axis, e: float) -> None:
         p = self.params

@@ -74,6 +74,53 @@ def test_nlms_converges_on_a_known_secondary_path(freqs: tuple[float, ...]) -> N
     assert not avc.diverged
 
 
+def unequal_tones(n: int, amplitudes: tuple[float, float] = (0.035, 0.15 * 0.035),
+                  freqs: tuple[float, float] = (0.37, 0.83)) -> np.ndarray:
+    """A strong tone plus one 0.15 as large (the c_d coupling brings such a tone from the other axis)."""
+    t = np.arange(n) / RATE
+    x = (amplitudes[0] * np.sin(2 * np.pi * freqs[0] * t)
+         + amplitudes[1] * np.sin(2 * np.pi * freqs[1] * t + 1.0))
+    return np.column_stack([x, x])
+
+
+def tone_amplitude(x: np.ndarray, f: float) -> float:
+    """Amplitude of the component of x (sampled at RATE) at f Hz (least squares on sin and cos)."""
+    t = np.arange(len(x)) / RATE
+    basis = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)])
+    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+    return float(np.hypot(*coef))
+
+
+@pytest.mark.parametrize(('algorithm', 'step_size', 'weak_db_at_least', 'weak_db_below'), [
+    ('newton', 0.02, 25.0, math.inf),
+    # the former default: the weak tone converges at its share of the power of x̄, 44 times slower
+    ('nlms', 0.1, -math.inf, 10.0),
+])
+def test_a_weak_tone_beside_a_strong_one_converges(algorithm: str, step_size: float,
+                                                    weak_db_at_least: float, weak_db_below: float) -> None:
+    """The 0.37 Hz weakness (off-harmonic scenario): 0.37 Hz at 2° plus 0.83 Hz at 0.3°, 60 s of control."""
+    d = unequal_tones(600)
+    avc = FeedbackAvc(AvcParameters(algorithm=algorithm, step_size=step_size), S_TRUE)
+    e, _ = run(avc, d)
+    tail = slice(-200, None)
+    weak_db = 20 * math.log10(tone_amplitude(d[tail, 0], 0.83) / tone_amplitude(e[tail, 0], 0.83))
+    strong_db = 20 * math.log10(tone_amplitude(d[tail, 0], 0.37) / tone_amplitude(e[tail, 0], 0.37))
+    assert strong_db > 40.0, strong_db
+    assert weak_db_at_least < weak_db < weak_db_below, weak_db
+    assert not avc.diverged
+
+
+def test_newton_rate_does_not_depend_on_the_tone_amplitude() -> None:
+    """Newton-LMS: a tone 100 times smaller converges in the same number of frames (δ scales with tr R̂)."""
+    frames = []
+    for amplitude in (0.035, 0.00035):
+        d = tones(600, (0.5,), amplitude)
+        e, _ = run(FeedbackAvc(AvcParameters(), S_TRUE), d)
+        ratio = np.abs(e[:, 0]) / amplitude
+        frames.append(int(np.nonzero(ratio > 0.01)[0][-1]))   # last frame above 1 % of the amplitude
+    assert abs(frames[0] - frames[1]) <= 30, frames
+
+
 def test_update_direction_is_descent() -> None:
     """One update with a positive error and a positive filtered reference lowers the weights (−μ·x̄·e)."""
     avc = FeedbackAvc(AvcParameters(taps=1, tap_spacing=1), ArxModel(RATE, a=(), b=(1.0,), delay=1))
@@ -163,7 +210,10 @@ def test_inner_command_is_the_pd_loop_torque() -> None:
     ({'taps': 0}, 'taps'),
     ({'tap_spacing': -1}, 'tap_spacing'),
     ({'step_size': -1.0}, 'step_size'),
-    ({'step_size': 2.0}, 'NLMS needs'),
+    ({'algorithm': 'nlms', 'step_size': 2.0}, 'NLMS needs'),
+    ({'step_size': 1.0}, 'Newton-LMS needs'),
+    ({'newton_regularisation': 0.0}, 'newton_regularisation'),
+    ({'correlation_frames': 0}, 'correlation_frames'),
     ({'leakage': 1.0}, 'leakage'),
     ({'command_limit_rad': 0.0}, 'command_limit_rad'),
     ({'divergence_ratio': math.nan}, 'divergence_ratio'),
@@ -184,3 +234,34 @@ def test_model_checks() -> None:
     with pytest.raises(AvcError, match='preset'):
         avc_preset('fast')
     assert avc_preset('default', taps=8).taps == 8
+
+
+@pytest.mark.parametrize(('preset', 'yaw_db_at_least', 'yaw_db_below'), [
+    ('default', 40.0, math.inf),
+    ('nlms', -math.inf, 30.0),   # the former default: the weakness this test was written for
+])
+def test_off_harmonic_disturbance_through_the_harness(preset: str, yaw_db_at_least: float,
+                                                      yaw_db_below: float) -> None:
+    """The off-harmonic scenario (yaw 0.37 Hz; pitch 0.37 + 0.83 Hz), shortened, without rendering.
+
+    Yaw sees the pitch axis's 0.83 Hz tone at c_d = 0.15 of its amplitude; with NLMS that weak tone adapted
+    with a 90-s time constant and yaw got 21 dB in the full scenario (18 dB here).
+    """
+    scenario_mod = pytest.importorskip('pantilt_tools.experiment.scenario')
+    runner = pytest.importorskip('pantilt_tools.experiment.runner')
+    scenario = scenario_mod.scenario_from_mapping({
+        'name': 'off-harmonic-short', 'seed': 2,
+        'phases': {'off_s': 10, 'on_s': 50, 'window_s': 10},
+        'disturbance': {
+            'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': 0.37, 'phase_deg': 0}],
+            'pitch': [{'amplitude_deg': 2.0, 'frequency_hz': 0.37, 'phase_deg': 40},
+                      {'amplitude_deg': 2.0, 'frequency_hz': 0.83, 'phase_deg': 0}],
+            'ramp_s': 2.0},
+        'camera': {'render': False},
+        'controller': {'type': 'avc', 'preset': preset},
+    })
+    result = runner.run_in_process(scenario)
+    assert not result.score.diverged
+    yaw, pitch = result.score.axes['yaw'], result.score.axes['pitch']
+    assert yaw_db_at_least < yaw.attenuation_db < yaw_db_below, yaw.attenuation_db
+    assert pitch.attenuation_db > 40.0, pitch.attenuation_db
