@@ -75,8 +75,8 @@ def test_graph_nodes(workspace):
     assert (t.package, t.executable, t.ros_arguments) == ('pantilt_vision', 'tracker', ())
     c = controller_node(controller='avc', sim_time=True, quiet=True)
     assert (c.package, c.executable) == ('pantilt_control', 'controller')
-    assert c.ros_arguments == ('-p', 'use_sim_time:=true', '-p', "controller:='avc'")
-    assert controller_node(controller='off', quiet=True).ros_arguments == ('-p', "controller:='off'")
+    assert c.ros_arguments == ('-p', 'use_sim_time:=true', '-p', 'controller:=avc')
+    assert controller_node(controller='off', quiet=True).ros_arguments == ('-p', 'controller:=off')
     assert controller_node(quiet=True).ros_arguments == ()
     with pytest.raises(LaunchError, match='controller'):
         controller_node(controller='pid', quiet=True)

@@ -12,6 +12,9 @@ and the output is safe: zero torque for the ASC, the inner loop holding the last
 with stale joint states (no feedback to hold with) both put out zero torque. Non-finite messages are
 dropped and counted. ``controller`` can be switched at run time (the new law starts from its reset state;
 the AVC starts by holding the current joint angle, so no torque step), ``~/enable`` turns control on/off.
+``controller`` is dynamically typed so that ``-p controller:=off`` works: that value is YAML, where a bare
+``off`` is the boolean false, which the node reads as ``'off'``; any other non-string value is refused with
+the reason (``controller_kind``).
 """
 
 from __future__ import annotations
@@ -59,6 +62,23 @@ _RANGES: dict[str, tuple[float, float]] = {
 
 class ControllerConfigError(ValueError):
     """Parameters the node cannot run with (the message is the reason)."""
+
+
+def controller_kind(value: Any) -> str:
+    """The law named by the ``controller`` parameter's value.
+
+    ``controller`` is dynamically typed: ``-p controller:=off`` is YAML, so the bare word ``off`` arrives
+    as the boolean false, which is read as ``'off'``. Any other non-string value is refused.
+
+    Raises:
+        ControllerConfigError: not one of ``CONTROLLERS`` (nor the boolean false).
+    """
+    if value is False:
+        return 'off'
+    if isinstance(value, str) and value in CONTROLLERS:
+        return value
+    raise ControllerConfigError(
+        f'controller: one of {CONTROLLERS} expected (the YAML boolean false counts as off), got {value!r}')
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -156,8 +176,10 @@ class ControllerNode(Node):
             + (f' model_file={self._model_path}' if self._model_path else ''))
 
     # -- parameters ---------------------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False) -> None:
-        descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    def _declare(self, name: str, default: Any, description: str, *, read_only: bool = False,
+                 dynamic_typing: bool = False) -> None:
+        descriptor = ParameterDescriptor(description=description, read_only=read_only,
+                                         dynamic_typing=dynamic_typing)
         low, high = _RANGES.get(name, (0.0, 1e12))
         if isinstance(default, bool) or isinstance(default, str | list | tuple):
             pass
@@ -172,7 +194,9 @@ class ControllerNode(Node):
     def _declare_parameters(self) -> None:
         self._names: list[str] = []
         self._declare('controller', 'asc', 'control law: asc (adaptive sliding control, eqs. 6-25), avc '
-                      '(feedback AVC with FxLMS, eqs. 26-27) or off (zero torque); switchable at run time')
+                      '(feedback AVC with FxLMS, eqs. 26-27) or off (zero torque); switchable at run time; '
+                      'the YAML boolean false (a bare -p controller:=off) counts as off',
+                      dynamic_typing=True)
         self._declare('preset', 'default', 'parameter preset the asc.* / avc.* defaults come from: '
                       f'ASC {sorted(ASC_PRESETS)}, AVC {sorted(AVC_PRESETS)} (a name the other law lacks '
                       'gives that law its default)', read_only=True)
@@ -221,9 +245,7 @@ class ControllerNode(Node):
 
     def _build(self, values: dict[str, Any]) -> tuple[str, Any, Path | None]:
         """The law for ``values`` (all parameters), or ControllerConfigError with the reason."""
-        kind = values['controller']
-        if kind not in CONTROLLERS:
-            raise ControllerConfigError(f'controller: one of {CONTROLLERS} expected, got {kind!r}')
+        kind = controller_kind(values['controller'])
         sign = list(values['image_sign'])
         if len(sign) != 2 or any(abs(float(s)) != 1.0 for s in sign):
             raise ControllerConfigError(f'image_sign: two values of ±1 expected, got {sign!r}')
@@ -330,7 +352,8 @@ class ControllerNode(Node):
             self._publish_command(self._torque, msg.header, 'image')
             return
         self._last_image_t = t_img
-        self._vision_receipt = self._now()
+        now = self._now()
+        self._vision_receipt = now
         found = check is InputCheck.VALID and self._found_flag is not False
         if not found:
             self._counts['lost_frames'] += 1
@@ -338,7 +361,7 @@ class ControllerNode(Node):
             self._state = 'off' if self._law is None else 'disabled'
             self._publish_command(np.zeros(2), msg.header, 'image')
             return
-        if is_stale(self._js_receipt, self._now(), self._timeout):
+        if is_stale(self._js_receipt, now, self._timeout):
             self._state = 'joint_states_stale'
             self._publish_command(np.zeros(2), msg.header, 'image')
             return
@@ -357,11 +380,12 @@ class ControllerNode(Node):
             self._state = 'diverged'
         if not np.all(np.isfinite(torque)):
             torque = np.zeros(2)
+        self._publish_command(torque, msg.header, 'image')
+        # the estimates after the command and its ack: off the image → command path
         for name in ESTIMATE_TOPICS:
             value = self._law.estimates.get(name)
             if value is not None:
                 self._pub_estimates[name].publish(Float64MultiArray(data=[float(v) for v in value]))
-        self._publish_command(torque, msg.header, 'image')
 
     def _joint_indices(self, msg: JointState) -> tuple[int, int] | None:
         if all(name in msg.name for name in JOINT_NAMES):
@@ -390,12 +414,13 @@ class ControllerNode(Node):
             self._counts['out_of_order_joint_states'] += 1
             self._publish_command(self._torque, msg.header, 'joint_states')
             return
-        self._js_receipt = self._now()
+        now = self._now()
+        self._js_receipt = now
         self._last_q = q
         if self._law is None or not self._enabled:
             self._publish_command(np.zeros(2), msg.header, 'joint_states')
             return
-        if is_stale(self._vision_receipt, self._now(), self._timeout):
+        if is_stale(self._vision_receipt, now, self._timeout):
             if self._vision_receipt is not None:
                 self._state = 'vision_stale'
             torque = self._safe_output(t_js, q, qd)

@@ -360,3 +360,40 @@ def test_main_exits_non_zero_on_invalid_parameters(capfd) -> None:
         main(['--ros-args', '-p', 'asc.phi:=0.0'])
     assert exc.value.code == 1
     assert 'phi' in capfd.readouterr().err
+
+
+def test_bare_off_on_the_command_line_is_the_off_controller() -> None:
+    # `-p controller:=off` is YAML: the value arrives as the boolean false.
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['--ros-args', '-p', 'controller:=off'])
+    node = None
+    try:
+        node = ControllerNode(context=ctx)
+        assert node.get_parameter('controller').value is False
+        assert node.law is None
+        assert node.diagnostics().values[0].value == 'off'
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('value', [True, 1, 0.0, ['asc']])
+def test_controller_of_another_type_is_refused_at_start(context, model_file, value) -> None:
+    with pytest.raises(ControllerConfigError, match='controller: one of'):
+        ControllerNode(context=context, parameter_overrides=[
+            Parameter('model_file', value=model_file), Parameter('controller', value=value)])
+
+
+def test_controller_set_to_false_switches_off_and_true_is_refused(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    assert rig.node.law is not None
+    refused = rig.set(controller=True)[0]
+    assert not refused.successful
+    assert 'controller: one of' in refused.reason
+    assert rig.node.law is not None
+    assert rig.set(controller=False)[0].successful
+    assert rig.node.law is None
+    assert np.array_equal(rig.step(0.1), np.zeros(2))
+    assert rig.set(controller='asc')[0].successful
+    assert rig.node.law is not None

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import signal
 import sys
 import threading
 import time
@@ -56,6 +57,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Float64MultiArray, Header
@@ -67,6 +69,17 @@ from pantilt_hw.drivers.sim import GROUND_TRUTH_NAMES, BaseCoverage, SimDriver, 
 from pantilt_hw.plant import RigParameters
 from pantilt_hw.safety import JOINT_NAMES, SafetyLayer, SafetyLimits, WatchdogEvent
 from pantilt_hw.scene import CameraParameters
+
+#: Longest lock-step wait for the base motion at sim time 0 (wall), s: see ``HardwareNode._wait_base``.
+BASE_WAIT_AT_ZERO_S = 1.0
+#: Longest the main loop blocks in the executor: the delay between a signal and the start of the stop, s.
+SPIN_PERIOD_S = 0.1
+
+
+def make_executor() -> SingleThreadedExecutor:
+    """The executor the node spins in (rclpy.experimental.EventsExecutor was tried: the graph stalled)."""
+    return SingleThreadedExecutor()
+
 
 # (name, default or Parameter.Type for "unset", description, (min, max) or None, read_only)
 _PARAMETERS: tuple[tuple[str, Any, str, tuple[float, float] | None, bool], ...] = (
@@ -245,9 +258,83 @@ class _Counters:
     base_motion_dropped: int = 0
     acks: int = 0
     acks_dropped: int = 0
+    acks_stale: int = 0
     lockstep_misses: dict[str, int] = field(default_factory=lambda: {'image': 0, 'joint_states': 0})
     base_motion_misses: int = 0
     pacing_overruns: int = 0
+
+
+#: A floor above every stamp: acks of a kind nothing waits for are never kept.
+NEVER_NS = 2**63 - 1
+ACK_KINDS = ('image', 'joint_states')
+
+
+class LockstepAcks:
+    """The lock-step acks received and not yet waited for (thread-safe).
+
+    Only acks that can still be waited for are kept: per kind, an ack whose stamp is below that kind's
+    *floor* (the oldest stamp the simulation may still wait for) is dropped on arrival and pruned when the
+    floor rises. Acks of a kind the simulation never waits for (floor ``NEVER_NS``, e.g. joint states
+    without ``lockstep_joint_states``) are never stored, so they cannot pile up; an ack with an empty
+    ``frame_id`` counts for either kind.
+    """
+
+    def __init__(self) -> None:
+        """No acks; both floors at ``NEVER_NS`` until ``reset``."""
+        self._cond = threading.Condition()
+        self._acks: set[tuple[str, int]] = set()
+        self._floor = dict.fromkeys(ACK_KINDS, NEVER_NS)
+        self._stopped = False
+
+    def __len__(self) -> int:
+        """Number of acks kept."""
+        with self._cond:
+            return len(self._acks)
+
+    def reset(self, image: bool, joint_states: bool) -> None:
+        """Forget every ack; wait for images / joint states (floor 0) or never (``NEVER_NS``)."""
+        with self._cond:
+            self._acks.clear()
+            self._floor = {'image': 0 if image else NEVER_NS, 'joint_states': 0 if joint_states else NEVER_NS}
+            self._stopped = False
+
+    def _stale(self, kind: str, stamp_ns: int) -> bool:
+        if kind:
+            return stamp_ns < self._floor[kind]
+        return stamp_ns < min(self._floor.values())
+
+    def add(self, kind: str, stamp_ns: int) -> bool:
+        """Record an ack (kind ``image``, ``joint_states`` or ``''``); False when it was stale (dropped)."""
+        with self._cond:
+            if self._stale(kind, stamp_ns):
+                return False
+            self._acks.add((kind, stamp_ns))
+            self._cond.notify_all()
+            return True
+
+    def set_floor(self, kind: str, stamp_ns: int) -> None:
+        """Nothing older than ``stamp_ns`` of ``kind`` will be waited for: prune what is below."""
+        with self._cond:
+            self._floor[kind] = stamp_ns
+            self._acks = {key for key in self._acks if not self._stale(*key)}
+
+    def wait(self, kind: str, stamp_ns: int, timeout_s: float) -> bool:
+        """Wait for the ack of ``kind`` at ``stamp_ns`` (consumed), at most ``timeout_s``; False on timeout.
+
+        Returns at once (True) after ``stop``.
+        """
+        keys = ((kind, stamp_ns), ('', stamp_ns))
+        with self._cond:
+            ok = self._cond.wait_for(lambda: self._stopped or any(k in self._acks for k in keys), timeout_s)
+            for k in keys:
+                self._acks.discard(k)
+            return ok
+
+    def stop(self) -> None:
+        """Release a waiting simulation thread (shutting down)."""
+        with self._cond:
+            self._stopped = True
+            self._cond.notify_all()
 
 
 class HardwareNode(LifecycleNode):
@@ -275,14 +362,14 @@ class HardwareNode(LifecycleNode):
         self.counters = _Counters()
         self.active = False
         self._lock = threading.Lock()               # driver, safety, sim time
-        self._ack_cond = threading.Condition()
-        self._acks: set[tuple[str, int]] = set()
+        self.acks = LockstepAcks()
         self._base_cond = threading.Condition()
         self._base_stalled = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._entities: list[Any] = []
         self._t = 0.0
+        self._clock_t = -math.inf
         self._wall_epoch_ns = 0
         self._base_coverage = BaseCoverage.NONE
         self._rtf = math.nan
@@ -343,10 +430,11 @@ class HardwareNode(LifecycleNode):
         self.config, self.driver = config, driver
         self.safety = SafetyLayer(config.limits)
         self.counters = _Counters()
-        self._acks.clear()
+        self.acks.reset(image=config.lockstep, joint_states=config.lockstep and config.lockstep_joint_states)
         self._base_stalled = False
         self._sim_error = None
         self._t = 0.0
+        self._clock_t = -math.inf
         self._wall_epoch_ns = 0 if config.sim_time else self.get_clock().now().nanoseconds
         self._create_entities(config)
         self._stop.clear()
@@ -402,8 +490,7 @@ class HardwareNode(LifecycleNode):
     def _teardown(self) -> None:
         self._power_off()
         self._stop.set()
-        with self._ack_cond:
-            self._ack_cond.notify_all()
+        self.acks.stop()
         with self._base_cond:
             self._base_cond.notify_all()
         if self._thread is not None:
@@ -451,7 +538,9 @@ class HardwareNode(LifecycleNode):
                                      reliable),
             self.create_subscription(MultiDOFJointTrajectory, '/stewart/base_motion', self._on_base_motion,
                                      reliable),
-            self.create_subscription(Header, '/control/processed', self._on_processed, reliable),
+            # deep: a burst of acks (each joint-state sample's) must not push an image's out of the queue
+            self.create_subscription(Header, '/control/processed', self._on_processed,
+                                     QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)),
             self.create_timer(config.diagnostics_period_s, self._publish_diagnostics,
                               clock=Clock(clock_type=ClockType.STEADY_TIME)),
         ]
@@ -519,10 +608,9 @@ class HardwareNode(LifecycleNode):
         if msg.frame_id not in ('image', 'joint_states', ''):
             self.counters.acks_dropped += 1
             return
-        with self._ack_cond:
-            self.counters.acks += 1
-            self._acks.add((msg.frame_id, _stamp_ns(msg.stamp)))
-            self._ack_cond.notify_all()
+        self.counters.acks += 1
+        if not self.acks.add(msg.frame_id, _stamp_ns(msg.stamp)):
+            self.counters.acks_stale += 1
 
     # -- simulation thread ----------------------------------------------------------------------------
     def _epoch_s(self) -> float:
@@ -539,30 +627,45 @@ class HardwareNode(LifecycleNode):
             self._power_off()
 
     def _wait_ack(self, kind: str, stamp_ns: int) -> None:
-        timeout = self.config.lockstep_timeout_s
-        keys = ((kind, stamp_ns), ('', stamp_ns))
-        with self._ack_cond:
-            ok = self._ack_cond.wait_for(lambda: any(k in self._acks for k in keys) or self._stop.is_set(),
-                                         timeout)
-            for k in keys:
-                self._acks.discard(k)
-            if len(self._acks) > 1000:
-                self._acks.clear()
-        if not ok:
+        if not self.acks.wait(kind, stamp_ns, self.config.lockstep_timeout_s):
             self.counters.lockstep_misses[kind] += 1
 
     def _wait_base(self, t: float) -> None:
-        """Lock-step: wait until the base motion covers ``t`` (unless it stalled: no message since a miss)."""
+        """Lock-step: wait until the base motion covers ``t`` (unless it stalled: no message since a miss).
+
+        At ``t = 0`` the wait is at most ``BASE_WAIT_AT_ZERO_S`` and never a miss: a sim-time publisher
+        cannot publish at sim time 0 (its clock reads 0, "not started"; the disturbance node starts its
+        motion at its first tick), so without a message then the base is static at zero, as that motion
+        is. Before blocking at ``t > 0`` the node publishes ``/clock`` at ``t`` (when its last one is
+        older), so that such a publisher's timers see the instant the simulation waits at.
+        """
         driver = self.driver
+        cfg = self.config
+        if self._base_stalled or not cfg.lockstep_base_motion:
+            return
+
+        def covered() -> bool:
+            return (driver.base_motion.last_time or -math.inf) >= t - 1e-9 or self._stop.is_set()
+
         with self._base_cond:
-            if self._base_stalled or not self.config.lockstep_base_motion:
+            if covered():
                 return
-            ok = self._base_cond.wait_for(
-                lambda: (driver.base_motion.last_time or -math.inf) >= t - 1e-9 or self._stop.is_set(),
-                self.config.lockstep_timeout_s)
+        if t <= 0.0:
+            with self._base_cond:
+                self._base_cond.wait_for(covered, min(cfg.lockstep_timeout_s, BASE_WAIT_AT_ZERO_S))
+            return
+        if cfg.sim_time and t > self._clock_t:
+            self._publish_clock(t)
+        with self._base_cond:
+            ok = self._base_cond.wait_for(covered, cfg.lockstep_timeout_s)
             if not ok:
                 self._base_stalled = True
                 self.counters.base_motion_misses += 1
+
+    def _publish_clock(self, t: float) -> None:
+        self.pub_clock.publish(ClockMsg(clock=_stamp(t)))
+        self.counters.clock += 1
+        self._clock_t = t
 
     def _run(self) -> None:
         cfg = self.config
@@ -587,8 +690,7 @@ class HardwareNode(LifecycleNode):
         while not self._stop.is_set():
             lockstep = cfg.lockstep and cfg.sim_time
             if cfg.sim_time and t >= k_clock * cfg.clock_period_s - eps:
-                self.pub_clock.publish(ClockMsg(clock=_stamp(t)))
-                self.counters.clock += 1
+                self._publish_clock(t)
                 k_clock = math.floor(t / cfg.clock_period_s + 1e-9) + 1
             if t >= timing.exposure_time(k_frame) - eps:
                 if lockstep:
@@ -607,6 +709,9 @@ class HardwareNode(LifecycleNode):
                 self.counters.images += 1
                 if lockstep:
                     self._wait_ack('image', _stamp_ns(image.header.stamp))
+                    # the oldest image still to come: the earliest pending exposure, or the next one
+                    oldest = min([p[2] for p in pending] + [timing.exposure_time(k_frame)])
+                    self.acks.set_floor('image', _stamp_ns(_stamp(epoch + oldest)))
             if t >= k_js * js_period - eps:
                 if lockstep:
                     self._wait_base(t)
@@ -625,7 +730,9 @@ class HardwareNode(LifecycleNode):
                 self.counters.joint_states += 1
                 k_js += 1
                 if lockstep and cfg.lockstep_joint_states:
-                    self._wait_ack('joint_states', _stamp_ns(joint_state.header.stamp))
+                    stamp_ns = _stamp_ns(joint_state.header.stamp)
+                    self._wait_ack('joint_states', stamp_ns)
+                    self.acks.set_floor('joint_states', stamp_ns + 1)
             if self._stop.is_set():
                 break
             # Torque for the coming step: the safety layer's verdict at this instant.
@@ -687,7 +794,9 @@ class HardwareNode(LifecycleNode):
             'joint_state_rate_hz_sim': cfg.joint_state_rate_hz, 'frame_rate_hz_sim': cfg.timing.frame_rate_hz,
             'base_motion': self._base_coverage.name.lower(), 'base_motion_msgs': c.base_motion_msgs,
             'base_motion_dropped': c.base_motion_dropped, 'base_motion_misses': c.base_motion_misses,
-            'lockstep_acks': c.acks, 'lockstep_misses_image': c.lockstep_misses['image'],
+            'lockstep_acks': c.acks, 'lockstep_acks_stale': c.acks_stale,
+            'lockstep_acks_kept': len(self.acks),
+            'lockstep_misses_image': c.lockstep_misses['image'],
             'lockstep_misses_joint_states': c.lockstep_misses['joint_states'],
             'pacing_overruns': c.pacing_overruns})
         status = DiagnosticStatus(name=f'{self.get_name()}: {cfg.backend}',
@@ -724,20 +833,33 @@ def start(node: HardwareNode) -> str:
 
 
 def main(args: list[str] | None = None, _ready: Callable[[HardwareNode], None] | None = None) -> int:
-    """Run the hardware node (``ros2 run pantilt_hw hardware``)."""
-    rclpy.init(args=args)
+    """Run the hardware node (``ros2 run pantilt_hw hardware``).
+
+    SIGINT and SIGTERM are handled here rather than by rclpy: rclpy's handler shuts the context down at
+    once, under the simulation thread's feet (``Failed to publish: publisher's context is invalid``).
+    Here a signal only raises a flag; the spin loop sees it within ``SPIN_PERIOD_S``, then the simulation
+    thread is stopped and joined, the entities destroyed, and only then the context shut down: a clean
+    stop, exit 0, whenever the signal lands (also during start-up).
+    """
+    stop = threading.Event()
+    handlers = {sig: signal.signal(sig, lambda signum, frame: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        executor = make_executor()
         node = HardwareNode()
-        if node.get_parameter('autostart').value:
+        if not stop.is_set() and node.get_parameter('autostart').value:
             reason = start(node)
             if reason:
                 node.get_logger().fatal(f'cannot start: {reason}')
                 return 1
-        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        if _ready is not None:
+            _ready(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=SPIN_PERIOD_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
@@ -747,6 +869,8 @@ def main(args: list[str] | None = None, _ready: Callable[[HardwareNode], None] |
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
     return code
 
 

@@ -1,5 +1,6 @@
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -21,7 +22,7 @@ from sensor_msgs.msg import Image, JointState
 from std_msgs.msg import Float64MultiArray, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from pantilt_hw.hardware_node import HardwareNode, build_config, start
+from pantilt_hw.hardware_node import HardwareNode, LockstepAcks, build_config, start
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 GUARD_S = 30.0      # a failure guard for spinning, not a timing assertion
@@ -332,3 +333,123 @@ def test_two_lockstep_runs_give_the_same_trajectory(ros):
     assert misses_1 == misses_2 == {'image': 0, 'joint_states': 0}
     joint = np.array([p[1] for _, p, _ in first[:n]])
     assert np.abs(joint).max() > 1e-4                        # the controller did move the joints
+
+
+# -- lock-step ack bookkeeping ------------------------------------------------------------------------
+def test_acks_nothing_waits_for_are_not_kept():
+    acks = LockstepAcks()
+    acks.reset(image=True, joint_states=False)
+    assert acks.add('image', 5_000_000)                # arrived before its wait
+    for k in range(5000):                              # the controller acks every joint-state sample
+        assert not acks.add('joint_states', k * 1_000_000)
+    assert len(acks) == 1
+    assert acks.wait('image', 5_000_000, timeout_s=GUARD_S)
+    assert len(acks) == 0
+
+
+@pytest.mark.parametrize(('kind', 'stamp', 'floors', 'kept'), [
+    ('image', 10, {'image': 10}, True),                # at the floor: may still be waited for
+    ('image', 9, {'image': 10}, False),
+    ('joint_states', 9, {'image': 10}, True),          # another kind's floor does not apply
+    ('joint_states', 9, {'joint_states': 10}, False),
+    ('', 9, {'image': 10}, True),                      # an untyped ack counts for either kind
+    ('', 9, {'image': 10, 'joint_states': 10}, False),
+])
+def test_acks_below_the_floor_are_pruned_and_refused(kind, stamp, floors, kept):
+    acks = LockstepAcks()
+    acks.reset(image=True, joint_states=True)
+    assert acks.add(kind, stamp)
+    for name, floor in floors.items():
+        acks.set_floor(name, floor)
+    assert len(acks) == int(kept)
+    assert acks.add(kind, stamp) is kept
+
+
+def test_ack_wait_matches_stamp_and_kind_and_stop_releases():
+    acks = LockstepAcks()
+    acks.reset(image=True, joint_states=True)
+    acks.add('joint_states', 7)
+    assert not acks.wait('image', 7, timeout_s=0.01)   # the joint-state ack is not the image's
+    acks.add('', 7)
+    assert acks.wait('image', 7, timeout_s=GUARD_S)
+    acks.stop()
+    assert acks.wait('image', 8, timeout_s=GUARD_S)    # released at once
+
+
+def test_lockstep_on_images_only_keeps_no_joint_state_acks(ros):
+    executor, add = ros
+    node = add(hardware(sim_time=True, lockstep=True, lockstep_joint_states=False, lockstep_timeout_s=60.0,
+                        lockstep_base_motion=False))
+    probe = add(Probe())
+    kept = []
+
+    def on_image(msg):
+        kept.append(len(node.acks))
+        probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='image'))
+
+    probe.on_image = on_image
+    probe.create_subscription(
+        JointState, '/pantilt/joint_states',
+        lambda m: probe.ack.publish(Header(stamp=m.header.stamp, frame_id='joint_states')), RELIABLE)
+    assert start(node) == ''
+    spin_until(executor, lambda: len(probe.images) >= 30 and node.counters.acks_stale >= 200)
+    node.trigger_deactivate()
+    assert node.counters.lockstep_misses['image'] == 0
+    assert max(kept) <= 1                              # at most an image ack not yet consumed
+    assert len(node.acks) <= 1
+
+
+# -- shutdown -----------------------------------------------------------------------------------------
+@pytest.mark.parametrize(('sig', 'args'), [
+    (signal.SIGINT, ['-p', 'sim_time:=true']),
+    (signal.SIGTERM, ['-p', 'sim_time:=true']),
+    (signal.SIGINT, ['-p', 'sim_time:=true', '-p', 'lockstep:=true', '-p', 'lockstep_timeout_s:=0.001',
+                     '-p', 'lockstep_base_motion:=false']),
+])
+def test_a_signal_is_a_clean_stop(sig, args):
+    # The simulation runs flat out (publishing all the time) when the signal lands.
+    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    proc = subprocess.Popen([sys.executable, '-m', 'pantilt_hw.hardware_node', '--ros-args', *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if 'active: motors enabled' in line:
+                break
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=GUARD_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = ''.join(lines) + out
+    assert proc.returncode == 0, text
+    assert 'Traceback' not in text
+    assert 'simulation stopped' not in text
+    assert 'Error' not in text
+
+
+def test_a_sim_time_disturbance_is_never_waited_for_in_vain(ros):
+    # Like the disturbance node on sim time: it publishes at its clock's instants, never at sim time 0.
+    executor, add = ros
+    node = add(hardware(sim_time=True, lockstep=True, lockstep_timeout_s=60.0, clock_period_s=0.1))
+    probe = add(Probe())
+    probe.on_image = lambda msg: probe.ack.publish(Header(stamp=msg.header.stamp, frame_id='image'))
+    sent = []
+
+    def on_clock(msg):
+        t = msg.clock.sec + msg.clock.nanosec * 1e-9
+        if t > 0.0 and (not sent or t > sent[-1]):
+            sent.append(t)
+            base = base_motion_message(duration_s=0.5)
+            base.header.stamp = msg.clock
+            probe.base.publish(base)
+
+    probe.create_subscription(Clock, '/clock', on_clock, RELIABLE)
+    assert start(node) == ''
+    spin_until(executor, lambda: node._t >= 2.0)
+    node.trigger_deactivate()
+    assert node.counters.base_motion_misses == 0
+    assert node.counters.lockstep_misses == {'image': 0, 'joint_states': 0}
+    assert sent[0] < 0.05                # it answered a /clock the base wait published (not the 0.1 s one)

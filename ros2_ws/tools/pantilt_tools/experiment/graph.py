@@ -95,7 +95,10 @@ def hardware_parameters(scenario: Scenario) -> dict[str, Any]:
         'clock_period_s': CLOCK_PERIOD_S,
         'seed': scenario.seed,
         'joint_state_rate_hz': scenario.joint_state_rate_hz,
-        'integration_step_s': min(0.001, 1.0 / scenario.joint_state_rate_hz),
+        # Lock-step pauses the simulation at every sample, so commands only land on sample instants: one
+        # exact ZOH step per joint-state period gives the same trajectory as 1 ms steps (and as the
+        # in-process harness, which steps from event to event) at a tenth of the simulation thread's work.
+        'integration_step_s': 1.0 / scenario.joint_state_rate_hz,
         'rig': {k: (list(v) if isinstance(v, list | tuple) else v) for k, v in rig.items()},
         'camera': camera,
     }
@@ -358,8 +361,7 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
     sim = not live
     hw = hardware_node(sim_time=sim, lockstep=sim, quiet=True)
     tr = tracker_node(sim_time=sim, quiet=True)
-    # The type goes in the parameters file: `-p controller:=off` would reach the node as the YAML bool false.
-    ct = controller_node(sim_time=sim, quiet=True)
+    ct = controller_node(sim_time=sim, quiet=True)   # the type is in the scenario's parameters file
     nodes = [
         replace(
             hw,

@@ -112,8 +112,8 @@ def controller_node(*, controller: str | None = None, extra_params: Sequence[str
     if controller is not None:
         if controller not in CONTROLLERS:
             raise LaunchError(f"controller: '{controller}' must be one of {', '.join(CONTROLLERS)}")
-        # quoted: `-p` values are YAML, where a bare `off` would be the bool false
-        args += ['-p', f"controller:='{controller}'"]
+        # a bare `off` reaches the node as the YAML bool false, which the node reads as 'off'
+        args += ['-p', f'controller:={controller}']
     return Node('pantilt_control', 'controller', name='controller',
                 parameters=node_parameters('controller', extra_params, quiet=quiet),
                 ros_arguments=args, required=True)
