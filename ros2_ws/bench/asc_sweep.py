@@ -11,6 +11,7 @@ Usage (in the sourced shell, from /work/main):
     python ros2_ws/bench/asc_sweep.py relock      # occlusions during the on phase, re-lock times
     python ros2_ws/bench/asc_sweep.py render      # one case with rendered images and the real tracker
     python ros2_ws/bench/asc_sweep.py long        # 600 s on: drift without the σ-modification
+    python ros2_ws/bench/asc_sweep.py broadband   # sea-state base motion, alone and with a 2° tone at 0.45 Hz
 
 Every run: 2° per tone, 30 s off then 90 s on, attenuation of the true pointing error (camera angle) over
 the last 30 s of each phase, render=False (vision noise 6e-5 rad) unless stated, seed 0.
@@ -219,10 +220,34 @@ def section_long() -> None:
               + f', last 30 s {np.sqrt(np.mean(d_hat[late] ** 2, axis=0))} rad/s^2')
 
 
+def section_broadband() -> None:
+    """Broadband (sea-state) base motion: the tonal test against ŵ frozen (feedback alone), with a tone."""
+    sea = {'kind': 'sea', 'rms_deg': 1.0, 'peak_frequency_hz': 0.3, 'gamma': 3.3, 'n_tones': 48,
+           'f_min_hz': 0.15, 'f_max_hz': 0.8}
+    tone = {'amplitude_deg': 2.0, 'frequency_hz': 0.45}
+    cases = (('sea state', {'yaw': [sea], 'pitch': [sea]}),
+             ('sea state + 2 deg 0.45 Hz on yaw', {'yaw': [sea, tone], 'pitch': [sea]}))
+    variants = (('default', preset('default')), ('w frozen', preset('default', adapt_weights=False)),
+                ('constant_q_ratio 0.3', preset('default', constant_q_ratio=0.3)))
+    for case, cfg in cases:
+        motion = BaseMotion.from_config({**cfg, 'ramp_s': 2.0, 'seed': 7})
+        for name, p in variants:
+            loop = LoopConfig(rig=RigParameters(), frame_rate_hz=10.0, off_s=30.0, on_s=90.0, render=False,
+                              seed=7)
+            ctl = AdaptiveSlidingController(p)
+            trace = simulate(loop, motion, ctl)
+            on = [window_rms(trace.t, trace.camera_angle[:, k], 90.0, 120.0) for k in range(2)]
+            att = [attenuation_db(window_rms(trace.t, trace.camera_angle[:, k], 0.0, 30.0), on[k])
+                   for k in range(2)]
+            print(f'{case:34s} {name:22s} yaw {att[0]:6.2f} dB  pitch {att[1]:6.2f} dB  RMS on '
+                  f'{math.degrees(on[0]):.4f} / {math.degrees(on[1]):.4f} deg  '
+                  f'f {np.round(ctl.frequencies_hz, 4)}')
+
+
 def main() -> None:
     """Run one section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sections = ['paper', 'table', 'ablation', 'custom', 'gain', 'relock', 'render', 'long']
+    sections = ['paper', 'table', 'ablation', 'custom', 'gain', 'relock', 'render', 'long', 'broadband']
     parser.add_argument('section', choices=sections)
     parser.add_argument('--rate', type=float, default=10.0, help='frame rate for "table", frames/s')
     args = parser.parse_args()

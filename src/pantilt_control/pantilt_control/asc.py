@@ -111,6 +111,18 @@ class AscParameters:
         freq_max_gap_s: a hole longer than this in the estimator's samples (a target loss and its re-lock
             transient) restarts its window, s; the basis keeps its frequencies until the window has
             refilled ``freq_min_span_s``.
+        constant_q_ratio: the constant basis term adapts at this share of ``q_inv``, 1 (0 < ratio ≤ 1).
+            Its law is an integrator on s, whose waterbed lifts the broadband band 0.15–0.8 Hz: on the
+            sea state (1° RMS) a full-rate constant costs 0.4 dB against ŵ frozen, 0.3 of it 0.1 dB, but
+            0.3 leaves a slow transient after a re-lock (occlusion scenario 40 dB instead of 61 dB) and 0.1
+            one after switch-on (paper cases down to 42 dB; both measured with freq_min_persistence 5):
+            the default keeps the full rate.
+        freq_min_purity_db: tonal test: least share of the power near a tone it must explain, dB (a peak of
+            broadband base motion explains a few dB only; :func:`pantilt_control.frequency.tonality`).
+        freq_max_incoherence: tonal test: largest relative difference between the tone's amplitudes on
+            the two halves of the estimator's window, 1.
+        freq_min_persistence: estimates in a row a tone must pass the tonal test before a basis pair is
+            placed on it. When no tone passes, the ASC runs on its feedback terms (and the constant).
         relock_lambda: λ of eq. 6 during the re-lock transient (after a target loss), 1/s (> 0).
         relock_eta: η of eq. 9 during the re-lock transient, rad/s² (> 0); the boundary layer φ is kept.
             The default pair (1.5, 1.5) puts the sampled loop's slowest pole at 0.925 per frame at 10
@@ -167,6 +179,10 @@ class AscParameters:
     freq_min_amplitude_rad: float = 2.0e-4
     freq_relative_amplitude: float = 0.03
     freq_max_gap_s: float = 1.0
+    constant_q_ratio: float = 1.0
+    freq_min_purity_db: float = 10.0
+    freq_max_incoherence: float = 0.4
+    freq_min_persistence: int = 10
     relock_lambda: float = 1.5
     relock_eta: float = 1.5
     relock_settle_rad: float = 3.0e-4
@@ -210,10 +226,14 @@ class AscParameters:
         gap = self.gap_frames
         if not (isinstance(gap, int | float) and math.isfinite(gap) and gap > 1.0):
             raise AscError(f'gap_frames: must be finite and > 1, got {self.gap_frames!r}')
-        for name in ('n_terms', 'tone_slots', 'freq_drop_after', 'relock_settle_samples'):
+        for name in ('n_terms', 'tone_slots', 'freq_drop_after', 'relock_settle_samples',
+                     'freq_min_persistence'):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise AscError(f'{name}: must be an integer >= 1, got {value!r}')
+        ratio = self.constant_q_ratio
+        if not (isinstance(ratio, int | float) and math.isfinite(ratio) and 0.0 < ratio <= 1.0):
+            raise AscError(f'constant_q_ratio: must be in (0, 1], got {ratio!r}')
         if self.n_terms % 2 == 0:
             raise AscError(f'n_terms: must be odd (a constant plus cosine/sine pairs), got {self.n_terms}')
         for name in ('adapt_weights', 'adapt_mass'):
@@ -241,6 +261,9 @@ class AscParameters:
             min_amplitude=self.freq_min_amplitude_rad,
             relative_amplitude=self.freq_relative_amplitude,
             max_gap_s=self.freq_max_gap_s,
+            min_purity_db=self.freq_min_purity_db,
+            max_incoherence=self.freq_max_incoherence,
+            min_persistence=self.freq_min_persistence,
         )
 
     def replace(self, **changes: Any) -> AscParameters:
@@ -279,6 +302,7 @@ PAPER = AscParameters(
     fundamental_hz=0.1,
     regressor='plain',
     dac_bits=0,
+    constant_q_ratio=1.0,
 )
 
 #: The shipped defaults: a loop gain well below 1/T_s, the delay-compensated (filtered) regressor and the
@@ -541,7 +565,7 @@ def internal_model_poles(
     # The weight law as a bank of filters from s to d̂, each in state space (the weights are its states);
     # assembled with P in one state matrix, whose eigenvalues are well conditioned (polynomial roots of the
     # product are not: the resonator poles cluster on the unit circle).
-    g0 = math.copysign(1.0 / abs(resp[0]), resp[0].real)
+    g0 = params.constant_q_ratio * math.copysign(1.0 / abs(resp[0]), resp[0].real)
     filters = [(np.array([0.0, mu * g0]), np.array([1.0, -1.0]))]
     for f, r in zip(freqs, resp[1:]):
         w = 2.0 * math.pi * f * sample_period_s
@@ -713,6 +737,7 @@ class AdaptiveSlidingController:
         if self._adaptive is not None:
             self._adaptive.reset()
             self._missing = np.zeros(self._adaptive.slots, dtype=int)
+            self._slot_axes = np.ones((self._adaptive.slots, N_AXES), dtype=bool)
         if self._estimator is not None:
             self._estimator.reset()
         if self._modulator is not None:
@@ -820,7 +845,7 @@ class AdaptiveSlidingController:
         if self._estimator is not None and not relocking and np.all(np.isfinite(joint_angle)):
             self._estimator.add(t, error - joint_angle)
             if self._estimator.poll(t):
-                self._place_tones(self._estimator.frequencies_hz)
+                self._place_tones(self._estimator.frequencies_hz, self._estimator.channel_mask)
         z = self._basis_vector(t)
         s = sliding_surface(x_tilde, self._rate, gains.sliding_lambda)
         d_hat = self.w_hat @ z
@@ -922,27 +947,41 @@ class AdaptiveSlidingController:
     def _regressor(self, z: np.ndarray) -> np.ndarray:
         """z̄: z itself (eq. 17), or z filtered by the path P (rotated by arg P, scaled by 1/|P|)."""
         if self.params.regressor == 'plain' or self._path is None:
-            return np.broadcast_to(z, (N_AXES, z.size))
+            if self.params.constant_q_ratio == 1.0:
+                return np.broadcast_to(z, (N_AXES, z.size))
+            plain = np.array(z, dtype=float)
+            plain[0] *= self.params.constant_q_ratio
+            return np.broadcast_to(plain, (N_AXES, z.size))
         freqs, active = self._pair_frequencies()
         resp = self._path.response(np.r_[0.0, freqs])
         gain = 1.0 / np.maximum(np.abs(resp), 1e-9)
         phase = np.angle(resp)
         zbar = np.empty_like(z)
-        zbar[0] = z[0] * gain[0] * math.copysign(1.0, resp[0].real)
+        zbar[0] = z[0] * gain[0] * math.copysign(1.0, resp[0].real) * self.params.constant_q_ratio
         c, s = z[1::2], z[2::2]
         cp, sp = np.cos(phase[1:]), np.sin(phase[1:])
         # Rotate each pair by +arg P: (√2 cos φ, √2 sin φ) → (√2 cos(φ + ψ), √2 sin(φ + ψ)).
         zbar[1::2] = gain[1:] * (c * cp - s * sp) * active
         zbar[2::2] = gain[1:] * (s * cp + c * sp) * active
-        return np.broadcast_to(zbar, (N_AXES, z.size))
+        if self._adaptive is None or np.all(self._slot_axes):
+            return np.broadcast_to(zbar, (N_AXES, z.size))
+        per_axis = np.tile(zbar, (N_AXES, 1))
+        per_axis[:, 1::2] *= self._slot_axes.T
+        per_axis[:, 2::2] *= self._slot_axes.T
+        return per_axis
 
-    def _place_tones(self, frequencies: np.ndarray) -> None:
+    def _place_tones(self, frequencies: np.ndarray, axes: np.ndarray | None = None) -> None:
         """Assign estimated frequencies to basis slots.
 
         A slot already near an estimate follows it (phase and weights kept: d̂ stays continuous); a new
         estimate takes a free slot with zero weights; a slot whose tone is missing keeps adapting on its
-        frequency and is released after ``freq_drop_after`` estimates in a row without it.
+        frequency and is released after ``freq_drop_after`` estimates in a row without it. ``axes``
+        (K, 2) bool, from :attr:`FrequencyEstimator.channel_mask`, says on which axes each tone stands
+        out of the broadband motion: a slot's weights adapt only there (elsewhere they are held).
         """
+        if axes is None or np.shape(axes) != (len(frequencies), N_AXES):
+            axes = np.ones((len(frequencies), N_AXES), dtype=bool)
+        axes_of = {float(f): np.asarray(row, dtype=bool) for f, row in zip(frequencies, axes)}
         basis = self._adaptive
         assert basis is not None
         current = basis.frequencies_hz()
@@ -971,6 +1010,7 @@ class AdaptiveSlidingController:
             if i in taken:
                 basis.set_slot(i, taken[i])
                 self._missing[i] = 0
+                self._slot_axes[i] = axes_of[taken[i]]
             elif active[i]:
                 self._missing[i] += 1
                 if self._missing[i] >= self.params.freq_drop_after:

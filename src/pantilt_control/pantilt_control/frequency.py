@@ -13,20 +13,35 @@ once (the axes share frequencies: the base coupling c_d puts each axis's tones o
    grid of a quarter of the window's resolution, in [min_hz, max_hz]);
 3. refine all frequencies jointly by nonlinear least squares (variable projection: the amplitudes are
    linear and solved for inside), then accept the new tone only if its amplitude on some channel reaches
-   ``min_amplitude`` and ``relative_amplitude`` of the strongest tone; stop at ``max_tones``.
+   ``min_amplitude`` and ``relative_amplitude`` of the strongest tone; stop at ``max_tones``;
+4. tell tones from broadband disturbance (:func:`tonality`): a component the fit placed is *tonal* when
+   (a) removing it takes away at least ``min_purity_db`` of the power within ±``purity_band_bins``
+   resolution bins around it (a sinusoid leaves only the background there; a peak of a random process,
+   wider than one bin, leaves most of its power beside the fitted line), and (b) its complex amplitude
+   fitted on the first and on the second half of the window agree within ``max_incoherence`` (a relative
+   difference: a tone keeps amplitude and phase, a narrowband random process does not).
+   Components that fail stay in the fit (they model the background the others are judged against) but
+   are reported apart (``ToneEstimate.tonal`` False).
 
-:class:`FrequencyEstimator` buffers samples and re-estimates every ``update_interval_s``.
+:class:`FrequencyEstimator` buffers samples, re-estimates every ``update_interval_s`` and reports a tone
+(:attr:`FrequencyEstimator.frequencies_hz`) only once it has passed the tonal test in ``min_persistence``
+estimates in a row: on broadband base motion (a sea state) it reports nothing, and the ASC then runs on
+its feedback terms alone.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
+
+#: A streak's anchor is the mean of its last estimates, at most this many: the reported frequency of a
+#: confirmed tone (the single estimates of a tone in broadband noise scatter by a few mHz).
+_ANCHOR_MEMORY = 10
 
 
 class FrequencyError(ValueError):
@@ -53,6 +68,26 @@ class FrequencyEstimatorParameters:
             loss and its re-lock transient) lets the fit trade phase across the hole for frequency and
             report spurious tones; the window refills in ``min_span_s`` and the caller keeps its last
             frequencies meanwhile.
+        min_purity_db: tonal test (a): least share of the local power a tone must explain, dB
+            (10 log10 of the power within the band before over after removing it; ≥ 0; 0 turns it off).
+        purity_band_bins: half-width of that band in resolution bins (1/window span), 1 (≥ 0.5).
+        max_incoherence: tonal test (b): largest relative difference between the tone's complex amplitudes
+            fitted on the two halves of the window, 1 (> 0; ≥ 2 turns it off).
+        min_persistence: estimates in a row a tone must pass the tonal test (within
+            ``persistence_tolerance_bins`` of its streak's anchor) before :class:`FrequencyEstimator`
+            reports it (≥ 1).
+        persistence_tolerance_bins: how far, in resolution bins, an estimate may lie from the frequency
+            where its streak began and still continue it (> 0).
+        hold_purity_db: a confirmed tone stays reported while the estimate has a component within that
+            tolerance whose purity reaches this, dB (0 ≤ hold_purity_db ≤ min_purity_db).
+        strong_purity_db: a tone whose purity reaches this and whose incoherence is within a quarter of
+            ``max_incoherence`` (a clean tone: 60–70 dB and 0.00 in the vision noise; sea-state components
+            reached 25 dB on 20-s windows, tones inside the sea 27 dB, but Gaussian broadband noise 39 dB
+            on a 10-s window, where four fitted lines overfit 100 samples) …, dB (≥ min_purity_db).
+        strong_persistence: … is confirmed after this many passes in a row instead of
+            ``min_persistence`` (1 ≤ strong_persistence ≤ min_persistence).
+        hold_misses: a confirmed tone missing from this many estimates in a row is forgotten (and needs
+            ``min_persistence`` passes again); before that it is reported again as soon as it is back (≥ 1).
     """
 
     window_s: float = 20.0
@@ -65,6 +100,15 @@ class FrequencyEstimatorParameters:
     relative_amplitude: float = 0.03
     min_sample_interval_s: float = 0.09
     max_gap_s: float = 1.0
+    min_purity_db: float = 10.0
+    purity_band_bins: float = 2.0
+    max_incoherence: float = 0.4
+    min_persistence: int = 10
+    persistence_tolerance_bins: float = 0.2
+    hold_purity_db: float = 4.0
+    hold_misses: int = 20
+    strong_purity_db: float = 50.0
+    strong_persistence: int = 2
 
     def __post_init__(self) -> None:
         """Validate the fields.
@@ -94,6 +138,43 @@ class FrequencyEstimatorParameters:
                 f'freq max_gap_s: must be finite and > min_sample_interval_s ({interval}), '
                 f'got {self.max_gap_s!r}'
             )
+        if not (math.isfinite(self.min_purity_db) and self.min_purity_db >= 0.0):
+            raise FrequencyError(f'freq min_purity_db: must be finite and >= 0, got {self.min_purity_db!r}')
+        if not (math.isfinite(self.purity_band_bins) and self.purity_band_bins >= 0.5):
+            raise FrequencyError(
+                f'freq purity_band_bins: must be finite and >= 0.5, got {self.purity_band_bins!r}'
+            )
+        if not (math.isfinite(self.max_incoherence) and self.max_incoherence > 0.0):
+            raise FrequencyError(
+                f'freq max_incoherence: must be finite and > 0, got {self.max_incoherence!r}'
+            )
+        if not (math.isfinite(self.persistence_tolerance_bins) and self.persistence_tolerance_bins > 0.0):
+            raise FrequencyError(
+                'freq persistence_tolerance_bins: must be finite and > 0, '
+                f'got {self.persistence_tolerance_bins!r}'
+            )
+        if not (math.isfinite(self.hold_purity_db) and 0.0 <= self.hold_purity_db <= self.min_purity_db):
+            raise FrequencyError(
+                f'freq hold_purity_db: must be in [0, min_purity_db], got {self.hold_purity_db!r}'
+            )
+        misses = self.hold_misses
+        if isinstance(misses, bool) or not isinstance(misses, int) or misses < 1:
+            raise FrequencyError(f'freq hold_misses: must be an integer >= 1, got {self.hold_misses!r}')
+        if not (math.isfinite(self.strong_purity_db) and self.strong_purity_db >= self.min_purity_db):
+            raise FrequencyError(
+                f'freq strong_purity_db: must be finite and >= min_purity_db, got {self.strong_purity_db!r}'
+            )
+        strong = self.strong_persistence
+        if (isinstance(strong, bool) or not isinstance(strong, int) or strong < 1
+                or (isinstance(self.min_persistence, int) and strong > self.min_persistence)):
+            raise FrequencyError(
+                f'freq strong_persistence: must be an integer in 1..min_persistence, got {strong!r}'
+            )
+        if (isinstance(self.min_persistence, bool) or not isinstance(self.min_persistence, int)
+                or self.min_persistence < 1):
+            raise FrequencyError(
+                f'freq min_persistence: must be an integer >= 1, got {self.min_persistence!r}'
+            )
         if not 0.0 <= self.relative_amplitude <= 1.0:
             raise FrequencyError(
                 f'freq relative_amplitude: must be in [0, 1], got {self.relative_amplitude!r}'
@@ -108,11 +189,24 @@ class ToneEstimate:
         frequencies_hz: tone frequencies, Hz, ascending, shape (K,).
         amplitudes: amplitude per tone and channel, unit of the samples, shape (K, C).
         residual_rms: RMS of what the model leaves, unit of the samples.
+        purity_db: tonal test (a) per tone, dB, shape (K,) (:func:`tonality`).
+        incoherence: tonal test (b) per tone, 1, shape (K,).
+        tonal: whether each tone passed both tests, shape (K,) bool.
+        channel_purity_db: purity per tone and channel, dB, shape (K, C).
     """
 
     frequencies_hz: np.ndarray
     amplitudes: np.ndarray
     residual_rms: float
+    purity_db: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    incoherence: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tonal: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    channel_purity_db: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    @property
+    def tonal_frequencies_hz(self) -> np.ndarray:
+        """Frequencies of the tones that passed the tonal test, Hz, ascending."""
+        return self.frequencies_hz[self.tonal] if self.tonal.size else np.zeros(0)
 
 
 def _design(tt: np.ndarray, freqs: np.ndarray) -> np.ndarray:
@@ -203,7 +297,82 @@ def estimate_tones(t: ArrayLike, y: ArrayLike, params: FrequencyEstimatorParamet
         return ToneEstimate(np.zeros(0), np.zeros((0, y.shape[1])), float(np.sqrt(np.mean(resid**2))))
     amps = np.hypot(coef[2::2], coef[3::2])
     order = np.argsort(accepted)
-    return ToneEstimate(accepted[order], amps[order], float(np.sqrt(np.mean(resid**2))))
+    purity, incoherence, channel_purity = tonality(t, y, accepted[order], params.purity_band_bins)
+    tonal = (purity >= params.min_purity_db) & (incoherence <= params.max_incoherence)
+    return ToneEstimate(accepted[order], amps[order], float(np.sqrt(np.mean(resid**2))),
+                        purity, incoherence, tonal, channel_purity)
+
+
+def tonality(t: ArrayLike, y: ArrayLike, frequencies_hz: ArrayLike,
+             band_bins: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+    """Tell tones from broadband disturbance: the two statistics of the tonal test.
+
+    For each frequency f_k, with every other frequency kept in the least-squares model (constant, trend
+    and a cosine/sine pair per frequency):
+
+    - purity_k = 10 log10(P_before / P_after), the Hann-windowed power of the residual within
+      ±``band_bins`` resolution bins (1/span) of f_k before and after f_k's pair is added to the model.
+      A sinusoid in a smooth background explains nearly all of it (its SNR in that band); a peak of a
+      random process spreads over several bins and the fitted line explains a few dB only.
+    - incoherence_k = max over channels of |a₁ − a₂| / max over channels of (|a₁| + |a₂|)/2, where a₁, a₂
+      are the complex amplitudes at f_k (absolute time reference) fitted on the first and the second
+      half of the samples to the residual of the other frequencies: ≈ 0 for a tone, of order 1 for a
+      process whose amplitude and phase wander within the window.
+
+    Args:
+        t: sample times, s, increasing, (N,).
+        y: samples (N, C) or (N,).
+        frequencies_hz: the frequencies to judge, Hz, (K,).
+        band_bins: half-width of the purity band, resolution bins.
+
+    Returns:
+        (purity_db, incoherence, channel_purity_db): shapes (K,), (K,) and (K, C); the last is purity
+        per channel (the same band powers, channel by channel).
+
+    Raises:
+        FrequencyError: shapes that do not match or fewer than 16 samples.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if y.ndim == 1:
+        y = y[:, None]
+    freqs = np.asarray(frequencies_hz, dtype=float).ravel()
+    if t.ndim != 1 or y.shape[0] != t.size:
+        raise FrequencyError(f'tonality: {t.size} times for {y.shape[0]} samples')
+    if t.size < 16:
+        raise FrequencyError(f'tonality: at least 16 samples needed, got {t.size}')
+    tt = t - 0.5 * (t[0] + t[-1])
+    span = max(float(t[-1] - t[0]), 1e-9)
+    resolution = 1.0 / span
+    window = (0.5 - 0.5 * np.cos(2.0 * math.pi * (t - t[0]) / span))[:, None]
+    _, resid_all = _fit(tt, y, freqs)
+    first = tt < 0.0
+    purity = np.zeros(freqs.size)
+    channel_purity = np.zeros((freqs.size, y.shape[1]))
+    incoherence = np.zeros(freqs.size)
+    for k, f in enumerate(freqs):
+        others = np.delete(freqs, k)
+        _, resid_others = _fit(tt, y, others)
+        grid = np.arange(f - band_bins * resolution, f + band_bins * resolution + 1e-12, 0.25 * resolution)
+        kernel = np.exp(-2j * math.pi * np.outer(grid, tt))
+        before = np.sum(np.abs(kernel @ (window * resid_others)) ** 2, axis=0)  # (C,)
+        after = np.sum(np.abs(kernel @ (window * resid_all)) ** 2, axis=0)
+        purity[k] = 10.0 * math.log10(max(float(np.sum(before)), 1e-300) / max(float(np.sum(after)), 1e-300))
+        channel_purity[k] = 10.0 * np.log10(np.maximum(before, 1e-300) / np.maximum(after, 1e-300))
+        halves = []
+        for mask in (first, ~first):
+            if np.count_nonzero(mask) < 6:
+                halves = []
+                break
+            coef, _ = _fit(tt[mask], resid_others[mask], np.array([f]))
+            halves.append(coef[2] - 1j * coef[3])
+        if halves:
+            a1, a2 = halves
+            scale = float(np.max(0.5 * (np.abs(a1) + np.abs(a2))))
+            incoherence[k] = float(np.max(np.abs(a1 - a2))) / scale if scale > 0.0 else math.inf
+        else:
+            incoherence[k] = math.inf
+    return purity, incoherence, channel_purity
 
 
 class FrequencyEstimator:
@@ -230,11 +399,96 @@ class FrequencyEstimator:
         self.latest: ToneEstimate | None = None
         self.estimates_made = 0
         self.restarts = 0
+        self._streak: list[tuple[float, float, int, int, int]] = []
+        self._confirmed = np.zeros(0)
+        self._channels = np.zeros((0, self.channels), dtype=bool)
+        self.rejected = 0
 
     @property
     def frequencies_hz(self) -> np.ndarray:
-        """Frequencies of the latest estimate, Hz (empty before the first)."""
-        return np.zeros(0) if self.latest is None else self.latest.frequencies_hz.copy()
+        """Confirmed tones, Hz, ascending (empty before the first): each the mean of its latest estimates.
+
+        A tone is confirmed when it passed the tonal test in ``min_persistence`` estimates in a row; the
+        components the latest estimate judged broadband are not in it (see :attr:`latest`).
+        """
+        return self._confirmed.copy()
+
+    @property
+    def channel_mask(self) -> np.ndarray:
+        """Per confirmed tone (rows as :attr:`frequencies_hz`), the channels where it stands out.
+
+        True where its purity on that channel alone reaches ``hold_purity_db`` in the latest estimate;
+        shape (K, C) bool.
+        A tone strong on one axis reaches the other only through the base coupling; where broadband
+        motion there is as strong as that share, cancelling it costs more (the internal model's waterbed
+        around the tone) than it gains.
+        """
+        return self._channels.copy()
+
+    def _update_streaks(self, estimate: ToneEstimate, resolution: float) -> None:
+        """Count, per tonal frequency, the estimates in a row it has passed; confirm the persistent ones.
+
+        A streak is anchored at the mean of its latest frequencies (at most ``_ANCHOR_MEMORY``): an
+        estimate continues it only within ``persistence_tolerance_bins`` resolution bins of that anchor,
+        so a peak of a random process that wanders (as the peaks of a sea spectrum do from one window to
+        the next) builds no streak. A confirmed tone is then held (hysteresis) while some component of
+        the estimate lies within that tolerance with a purity of at least ``hold_purity_db``, tonal
+        verdict or not: a tone in broadband noise fails the full test now and then, and releasing it each
+        time would restart its weights. A confirmed tone missing from an estimate is not reported but
+        remembered for ``hold_misses`` estimates: if it comes back meanwhile it is reported again at
+        once, without a new streak. A streak whose passes all reach ``strong_purity_db`` with a quarter
+        of ``max_incoherence`` (a clean tone) is confirmed after ``strong_persistence`` of them.
+        """
+        tolerance = self.params.persistence_tolerance_bins * resolution
+        persistence = self.params.min_persistence
+        # streak: (anchor, latest frequency, estimates passed, estimates missed in a row since confirmed,
+        # passes in a row with purity >= strong_purity_db)
+        strong_needed = self.params.strong_persistence
+        streak: list[tuple[float, float, int, int, int]] = []
+        index: list[int] = []  # the component of this estimate behind each streak (-1: none, held)
+        used: set[int] = set()
+
+        def confirmed(n: int, strong: int) -> bool:
+            return n >= persistence or strong >= strong_needed
+
+        for anchor, last, n, missed, strong in self._streak:
+            if not confirmed(n, strong):
+                continue
+            near = [k for k, f in enumerate(estimate.frequencies_hz)
+                    if k not in used and abs(f - anchor) < tolerance
+                    and estimate.purity_db[k] >= self.params.hold_purity_db]
+            if near:
+                k = min(near, key=lambda i: abs(estimate.frequencies_hz[i] - anchor))
+                used.add(k)
+                index.append(k)
+                f = float(estimate.frequencies_hz[k])
+                streak.append((anchor + (f - anchor) / min(n + 1, _ANCHOR_MEMORY), f, n + 1, 0, strong))
+            elif missed + 1 < self.params.hold_misses:
+                index.append(-1)   # a confirmed tone missing from this estimate: kept, not reported
+                streak.append((anchor, last, n, missed + 1, strong))
+        for k in np.flatnonzero(estimate.tonal):
+            if k in used:
+                continue
+            f = float(estimate.frequencies_hz[k])
+            is_strong = int(estimate.purity_db[k] >= self.params.strong_purity_db
+                            and estimate.incoherence[k] <= 0.25 * self.params.max_incoherence)
+            index.append(int(k))
+            previous = [(anchor, n, strong) for anchor, _, n, _, strong in self._streak
+                        if not confirmed(n, strong) and abs(anchor - f) < tolerance]
+            if previous:
+                anchor, n, strong = max(previous, key=lambda item: item[1])
+                strong = strong + 1 if is_strong else 0
+                streak.append((anchor + (f - anchor) / min(n + 1, _ANCHOR_MEMORY), f, n + 1, 0, strong))
+            else:
+                streak.append((f, f, 1, 0, is_strong))
+        self._streak = streak
+        rows = sorted((anchor, k) for (anchor, _, n, _, strong), k in zip(streak, index)
+                      if confirmed(n, strong) and k >= 0)
+        self._confirmed = np.array([anchor for anchor, _ in rows])
+        purity = estimate.channel_purity_db
+        self._channels = np.array([purity[k] >= self.params.hold_purity_db for _, k in rows],
+                                  dtype=bool).reshape(len(rows), self.channels)
+        self.rejected += int(estimate.frequencies_hz.size - estimate.tonal_frequencies_hz.size)
 
     def add(self, t: float, y: ArrayLike) -> None:
         """Add one sample ``y`` (channels,) at time ``t`` (s); non-finite or early samples are ignored.
@@ -267,6 +521,8 @@ class FrequencyEstimator:
         if self._next_estimate is not None and t < self._next_estimate:
             return False
         self._next_estimate = t + self.params.update_interval_s
-        self.latest = estimate_tones(np.fromiter(self._t, float), np.stack(self._y), self.params)
+        times = np.fromiter(self._t, float)
+        self.latest = estimate_tones(times, np.stack(self._y), self.params)
+        self._update_streaks(self.latest, 1.0 / max(times[-1] - times[0], 1e-9))
         self.estimates_made += 1
         return True

@@ -27,7 +27,7 @@ def hand_params(**changes):
     base = dict(
         sliding_lambda=0.5, eta=0.2, phi=0.1, m_hat0=(1000.0, 2000.0), m_lower=(100.0, 200.0),
         q_inv=2.0, rho_inv=(1e6, 1e6), basis='fixed', n_terms=3, fundamental_hz=0.25,
-        regressor='plain', adapt_mass=True, dac_bits=0,
+        regressor='plain', adapt_mass=True, dac_bits=0, constant_q_ratio=1.0,
     )
     base.update(changes)
     return AscParameters(**base)
@@ -366,6 +366,11 @@ def test_paper_gains_are_unstable_at_10_hz_with_one_frame_delay_and_defaults_are
         ({'relock_settle_samples': 0}, 'relock_settle_samples'),
         ({'relock_timeout_s': -1.0}, 'relock_timeout_s'),
         ({'gap_frames': 1.0}, 'gap_frames'),
+        ({'constant_q_ratio': 0.0}, 'constant_q_ratio'),
+        ({'constant_q_ratio': 1.5}, 'constant_q_ratio'),
+        ({'freq_min_persistence': 0}, 'freq_min_persistence'),
+        ({'freq_min_purity_db': -3.0}, 'min_purity_db'),
+        ({'freq_max_incoherence': 0.0}, 'max_incoherence'),
     ],
 )
 def test_parameters_rejected_with_field_name(changes, field):
@@ -430,3 +435,45 @@ def test_closed_loop_relocks_within_seconds_after_a_two_second_occlusion():
     assert np.max(yaw[(trace.t >= 45.0) & (trace.t < 50.0)]) < 0.05     # converged before it
     assert np.max(yaw[trace.t >= 52.0 + 8.0]) < 0.05                    # back within 8 s of re-lock
     assert np.max(yaw[(trace.t >= 52.0 + 5.0) & (trace.t < 60.0)]) < 0.3  # most of the way within 5 s
+
+
+def _sea_state_run(params):
+    from pantilt_tools.experiment.harness import LoopConfig, simulate
+    from pantilt_tools.experiment.metrics import attenuation_db, window_rms
+    from stewart_disturbance.waveforms import BaseMotion
+
+    sea = {'kind': 'sea', 'rms_deg': 1.0, 'peak_frequency_hz': 0.3, 'gamma': 3.3, 'n_tones': 48,
+           'f_min_hz': 0.15, 'f_max_hz': 0.8}
+    motion = BaseMotion.from_config({'yaw': [sea], 'pitch': [sea], 'ramp_s': 2.0, 'seed': 7})
+    config = LoopConfig(off_s=30.0, on_s=60.0, render=False, seed=7)
+    controller = AdaptiveSlidingController(params)
+    placed = []
+    estimator = controller._estimator
+    if estimator is not None:
+        poll = estimator.poll
+
+        def watched(t):
+            made = poll(t)
+            if made:
+                placed.append(controller.frequencies_hz.size)
+            return made
+
+        estimator.poll = watched
+    trace = simulate(config, motion, controller)
+    end = config.duration_s
+    att = [attenuation_db(window_rms(trace.t, trace.camera_angle[:, k], 0.0, 30.0),
+                          window_rms(trace.t, trace.camera_angle[:, k], end - 30.0, end)) for k in range(2)]
+    return controller, placed, np.array(att)
+
+
+def test_closed_loop_sea_state_places_no_tones_and_does_no_worse_than_its_feedback():
+    """Broadband base motion (the sea-state scenario's spectrum, seed 7): every component the estimator
+    fits is judged broadband, no basis pair is ever placed, and the ASC attenuates within 0.6 dB of its
+    own feedback with ŵ frozen (measured +2.7 / +3.2 dB against +3.1 / +3.6 dB; the difference is the
+    constant term's integral action). Before the tonal test: −4.8 / −2.5 dB."""
+    controller, placed, att = _sea_state_run(ASC_PRESETS['default'])
+    assert len(placed) > 40 and max(placed) == 0
+    assert controller._estimator.rejected > 0
+    _, _, frozen = _sea_state_run(ASC_PRESETS['default'].replace(adapt_weights=False))
+    assert np.all(att > 0.0)
+    assert np.all(att >= frozen - 0.6)

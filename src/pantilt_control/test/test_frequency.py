@@ -8,6 +8,7 @@ from pantilt_control.frequency import (
     FrequencyEstimator,
     FrequencyEstimatorParameters,
     estimate_tones,
+    tonality,
 )
 
 DEG = math.pi / 180.0
@@ -83,7 +84,9 @@ def test_streaming_estimator_waits_for_data_then_tracks():
     assert made[0][0] >= 6.0  # not before min_span_s of data
     assert 0.9 <= (made[-1][0] - made[0][0]) / (len(made) - 1) <= 1.1  # about once per update_interval_s
     first_good = next(t for t, f in made if f.size == 1 and abs(f[0] - 0.45) < 1e-3)
-    assert first_good <= 8.0  # within 2 s of the first estimate
+    # a clean tone (purity ~60 dB) is confirmed after strong_persistence passes in a row, not min_persistence
+    assert first_good == made[params.strong_persistence - 1][0]
+    assert all(f.size == 0 for t, f in made if t < first_good)
     assert all(f.size == 1 and abs(f[0] - 0.45) < 1e-3 for t, f in made if t >= first_good)
 
 
@@ -114,7 +117,8 @@ def test_a_hole_in_the_samples_restarts_the_window_and_the_last_estimate_is_kept
     after = [t for t, _ in made if t >= 42.0]
     assert after and after[0] >= 42.0 + 6.0 - 1e-9   # refilled min_span_s first
     assert est._t[0] >= 42.0                          # nothing from before the hole
-    assert before and all(f.size == 1 and abs(f[0] - 0.5) < 1e-3 for _, f in made)
+    confirmed = made[params.strong_persistence - 1:]   # the tone, once it has persisted
+    assert before and all(f.size == 1 and abs(f[0] - 0.5) < 1e-3 for _, f in confirmed)
 
 
 @pytest.mark.parametrize(
@@ -130,6 +134,15 @@ def test_a_hole_in_the_samples_restarts_the_window_and_the_last_estimate_is_kept
         ({'relative_amplitude': 1.5}, 'relative_amplitude'),
         ({'max_gap_s': 0.05}, 'max_gap_s'),
         ({'max_gap_s': math.inf}, 'max_gap_s'),
+        ({'min_purity_db': -1.0}, 'min_purity_db'),
+        ({'purity_band_bins': 0.2}, 'purity_band_bins'),
+        ({'max_incoherence': 0.0}, 'max_incoherence'),
+        ({'min_persistence': 0}, 'min_persistence'),
+        ({'min_persistence': 2.5}, 'min_persistence'),
+        ({'persistence_tolerance_bins': 0.0}, 'persistence_tolerance_bins'),
+        ({'hold_purity_db': 12.0}, 'hold_purity_db'),
+        ({'hold_purity_db': -1.0}, 'hold_purity_db'),
+        ({'hold_misses': 0}, 'hold_misses'),
     ],
 )
 def test_parameters_rejected(kwargs, field):
@@ -145,3 +158,120 @@ def test_estimate_rejects_bad_input():
         estimate_tones(np.arange(10.0), np.zeros(9), p)
     with pytest.raises(FrequencyError, match='non-finite'):
         estimate_tones(np.arange(10.0), np.r_[np.zeros(9), np.nan], p)
+
+
+# -- tones against broadband disturbance -----------------------------------------------------------------
+RATE_HZ = 10.0
+
+
+def sea_like(duration_s, rms_rad, seed, channels=1):
+    """Broadband base motion of the sea-state scenario (JONSWAP-like, peak 0.3 Hz, 48 random-phase lines
+    in 0.15–0.8 Hz: unresolved in a 20-s window), one independent realisation per channel."""
+    from stewart_disturbance.waveforms import BaseMotion
+
+    t = np.arange(int(duration_s * RATE_HZ)) / RATE_HZ
+    out = []
+    for c in range(channels):
+        motion = BaseMotion.from_config({'yaw': [{
+            'kind': 'sea', 'rms_deg': math.degrees(rms_rad), 'peak_frequency_hz': 0.3, 'gamma': 3.3,
+            'n_tones': 48, 'f_min_hz': 0.15, 'f_max_hz': 0.8}], 'ramp_s': 0.0, 'seed': seed + 100 * c})
+        out.append([motion.sample(tk).value[5] for tk in t])
+    return np.array(out).T
+
+
+def stream(samples, params=None):
+    """Feed samples (10 per second) to an estimator; the confirmed frequencies after every estimate."""
+    samples = samples.reshape(samples.shape[0], -1)
+    est = FrequencyEstimator(params, channels=samples.shape[1])
+    made = []
+    for k, y in enumerate(samples):
+        t = k / RATE_HZ
+        est.add(t, y)
+        if est.poll(t):
+            made.append((t, est.frequencies_hz, est.channel_mask))
+    return est, made
+
+
+def wideband(duration_s, rms_rad, seed):
+    """Gaussian noise through a resonator at 0.3 Hz of quality factor 1 (about 0.3 Hz wide), scaled to
+    ``rms_rad``: a continuous spectrum, wider than a few resolution bins of a 20-s window."""
+    from scipy.signal import iirpeak, lfilter
+
+    rng = np.random.default_rng(seed)
+    b, a = iirpeak(0.3, 1.0, fs=RATE_HZ)
+    x = lfilter(b, a, rng.normal(size=int(duration_s * RATE_HZ) + 500))[500:]
+    return (x * rms_rad / np.sqrt(np.mean(x**2)))[:, None]
+
+
+@pytest.mark.parametrize('seed', [0, 2])
+@pytest.mark.parametrize('kind', ['wideband', 'white'])
+def test_broadband_input_places_no_tones(kind, seed):
+    """1° RMS of broadband motion, 90 s: the fit finds peaks, the tonal test rejects every one."""
+    rng = np.random.default_rng(seed)
+    n = int(90 * RATE_HZ)
+    y = wideband(90, 1 * DEG, seed) if kind == 'wideband' else rng.normal(0, 1 * DEG, (n, 1))
+    est, made = stream(y)
+    assert len(made) > 80
+    assert all(f.size == 0 for _, f, _ in made)
+    assert est.rejected > 0            # components were fitted and judged broadband
+
+
+@pytest.mark.parametrize('seed', [7, 11])
+def test_tone_buried_in_broadband_noise_is_found(seed):
+    """A 2° tone at 0.45 Hz in 1° RMS of the sea-like process (tone-to-broadband power ratio 2 deg² over
+    1 deg², +3 dB; the broadband process has its peak at 0.3 Hz, 0.15 Hz away): confirmed, at 0.45 Hz within
+    3 mHz, in at least 40 % of the estimates from 30 s on (measured: 77 % and 48 % for seeds 7 and 11; the
+    misses are the 10 estimates of the first streak and stretches where a sea line within 0.05 Hz merges
+    with the tone in the fit), and nothing else is reported."""
+    t = np.arange(int(90 * RATE_HZ)) / RATE_HZ
+    y = sea_like(90, 1 * DEG, seed)[:, 0] + 2 * DEG * np.sin(2 * math.pi * 0.45 * t + 0.7)
+    _, made = stream(y)
+    late = [f for tt, f, _ in made if tt >= 30.0]
+    found = [f for f in late if f.size >= 1 and np.min(np.abs(f - 0.45)) < 3e-3]
+    assert len(found) >= 0.4 * len(late)
+    assert all(np.all(np.abs(f - 0.45) < 3e-3) for f in late if f.size)   # nothing but the tone
+
+
+def test_channel_mask_marks_the_channels_where_the_tone_stands_out():
+    """A 2° tone at 0.45 Hz on channel 0; channel 1 carries 15 % of it (the base coupling) when quiet, or
+    only broadband motion (1° RMS, :func:`wideband`) when noisy: confirmed on both channels, or on
+    channel 0 only."""
+    t = np.arange(int(60 * RATE_HZ)) / RATE_HZ
+    tone = 2 * DEG * np.sin(2 * math.pi * 0.45 * t)
+    rng = np.random.default_rng(4)
+    quiet = np.stack([tone, 0.15 * tone], axis=1) + rng.normal(0, NOISE_RAD, (t.size, 2))
+    noisy = np.stack([tone, wideband(60, 1 * DEG, 5)[:, 0]], axis=1) + rng.normal(0, NOISE_RAD, (t.size, 2))
+    for samples, mask in ((quiet, [True, True]), (noisy, [True, False])):
+        est, _ = stream(samples)
+        np.testing.assert_allclose(est.frequencies_hz, [0.45], atol=2e-3)
+        assert est.channel_mask.tolist() == [mask]
+
+
+@pytest.mark.parametrize(
+    'make, tonal',
+    [
+        (lambda t, rng: 2 * DEG * np.sin(2 * math.pi * 0.4 * t) + rng.normal(0, NOISE_RAD, t.size), True),
+        (lambda t, rng: 2 * DEG * np.sin(2 * math.pi * 0.4 * t) + rng.normal(0, 1 * DEG, t.size), True),
+        (lambda t, rng: sea_like(20, 1 * DEG, 3)[:, 0], False),
+    ],
+)
+def test_tonality_statistics(make, tonal):
+    """A tone (SNR 64 dB or 0 dB per sample) explains its band and keeps its phase across the halves of
+    the window; the peak of a broadband process does neither."""
+    t = np.arange(200) / RATE_HZ
+    y = make(t, np.random.default_rng(8))
+    fitted = estimate_tones(t, y, FrequencyEstimatorParameters()).frequencies_hz[:1]
+    f = np.array([0.4]) if tonal else fitted
+    purity, incoherence, per_channel = tonality(t, y, f)
+    assert per_channel.shape == (1, 1)
+    if tonal:
+        assert purity[0] >= 10.0 and incoherence[0] <= 0.4
+    else:
+        assert purity[0] < 10.0 or incoherence[0] > 0.4
+
+
+def test_tonality_rejects_bad_input():
+    with pytest.raises(FrequencyError, match='16 samples'):
+        tonality(np.arange(10.0), np.zeros(10), [0.2])
+    with pytest.raises(FrequencyError, match='times'):
+        tonality(np.arange(20.0), np.zeros(19), [0.2])
