@@ -5,22 +5,28 @@
       adapt_mass: false
       adapt_weights: true
       basis: adaptive
+      constant_q_ratio: 1.0
       dac_bits: 12
       dac_full_scale:
       - 0.009380863039399626
       - 0.00025284450063211124
       delta: 0.0
       derivative_tau_s: 0.0
-      eta: 2.0
+      eta: 1.5
       freq_drop_after: 5
+      freq_max_gap_s: 1.0
       freq_max_hz: 1.2
+      freq_max_incoherence: 0.4
       freq_min_amplitude_rad: 0.0002
       freq_min_hz: 0.08
+      freq_min_persistence: 10
+      freq_min_purity_db: 10.0
       freq_min_span_s: 6.0
       freq_relative_amplitude: 0.03
       freq_update_s: 1.0
       freq_window_s: 20.0
       fundamental_hz: 0.1
+      gap_frames: 3.0
       loop_delay_frames: 1.0
       m_hat0:
       - 2132.0
@@ -34,6 +40,13 @@
       phi: 1.0
       q_inv: 0.2
       regressor: filtered
+      relock_eta: 1.5
+      relock_lambda: 1.5
+      relock_level_tau_s: 2.0
+      relock_settle_rad: 0.0003
+      relock_settle_ratio: 1.5
+      relock_settle_samples: 5
+      relock_timeout_s: 10.0
       rho_inv:
       - 4000000.0
       - 5500000000.0
@@ -46,19 +59,21 @@
       - 0.0
     avc:
       adapt: true
-      algorithm: nlms
+      algorithm: newton
       baseline_frames: 50
       command_limit_rad: 0.2
+      correlation_frames: 128
       divergence_floor_rad: 0.001
       divergence_ratio: 10.0
       divergence_weight_norm: 50.0
       leakage: 1.0e-06
+      newton_regularisation: 1.0
       reference: model
       regularisation: 1.0e-09
       saturation_frames: 30
-      step_size: 0.1
+      step_size: 0.02
       tap_spacing: 0
-      taps: 32
+      taps: 64
     controller: asc
     diagnostics_rate_hz: 1.0
     enabled: true
