@@ -22,6 +22,7 @@ from __future__ import annotations
 import array
 import os
 import re
+import signal
 import sys
 import time
 from dataclasses import fields
@@ -534,6 +535,8 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

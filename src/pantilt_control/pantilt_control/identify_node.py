@@ -13,6 +13,7 @@ refusing an unstable or badly fitting model with the reason; then it holds zero 
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from dataclasses import fields
 from typing import Any
@@ -196,6 +197,8 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -10,6 +10,7 @@ file is an error at start (exit 1). A stream that stops is reported on /diagnost
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 from typing import Any
@@ -260,6 +261,8 @@ def main(args: list[str] | None = None) -> int:
         print(f'camera: cannot start: {exc}', file=sys.stderr)
         code = 1
     finally:
+        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

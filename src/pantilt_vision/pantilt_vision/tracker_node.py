@@ -21,6 +21,7 @@ invalid counts.
 from __future__ import annotations
 
 import math
+import signal
 import time
 from collections import deque
 from typing import Any
@@ -348,6 +349,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # a signal during construction or spin: a clean stop
     finally:
+        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

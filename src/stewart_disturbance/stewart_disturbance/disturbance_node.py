@@ -11,6 +11,7 @@ The waveform maths is in :mod:`stewart_disturbance.waveforms`, the platform in
 from __future__ import annotations
 
 import math
+import signal
 import sys
 from collections.abc import Sequence
 from enum import StrEnum
@@ -618,6 +619,8 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
