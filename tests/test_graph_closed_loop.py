@@ -7,11 +7,6 @@ SIGINT and every node process must be gone.
 
 import itertools
 import math
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -21,6 +16,7 @@ pytestmark = pytest.mark.graph
 
 rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from graph_support import LaunchedScript, gone  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
@@ -32,7 +28,6 @@ from pantilt_tools.launch import LaunchError, free_domain_id, resolve_executable
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / 'ros2_ws' / 'launch' / 'sim_closed_loop.py'
-PID = re.compile(r'\[launch\] (\w+): started \(pid (\d+)\)')
 NODES = {'hardware', 'tracker', 'controller', 'disturbance'}
 EXECUTABLES = [('pantilt_hw', 'hardware'), ('pantilt_vision', 'tracker'), ('pantilt_control', 'controller'),
                ('stewart_disturbance', 'disturbance')]
@@ -55,41 +50,6 @@ def nodes_installed():
     missing = _missing()
     if missing:
         pytest.skip(f'not installed yet: {", ".join(missing)}')
-
-
-class LaunchedScript:
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, str(SCRIPT), '--sigint-timeout', '5', *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    @property
-    def text(self) -> str:
-        return ''.join(self.lines)
-
-    def pids(self) -> dict[str, int]:
-        return {m.group(1): int(m.group(2)) for line in self.lines if (m := PID.search(line))}
-
-    def stop(self, timeout: float = 60.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        code = self.proc.wait(timeout=timeout)
-        self._reader.join(timeout=5)
-        return code
-
-
-def gone(pid: int) -> bool:
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except FileNotFoundError:
-        return True
-    return state in ('Z', 'X')
 
 
 def stamp_ns(msg) -> int:
@@ -132,7 +92,7 @@ def spin_until(executor, condition, limit_s: float) -> bool:
 
 def run_loop(executor, heard, domain, *args, frames: int = FRAMES,
              wait_for_torque: bool = True) -> tuple[LaunchedScript, int]:
-    launched = LaunchedScript('--domain-id', str(domain), *args)
+    launched = LaunchedScript(SCRIPT, '--domain-id', str(domain), *args, stop_timeout_s=60.0)
     try:
         enough = spin_until(executor, lambda: launched.proc.poll() is not None or (all(
             len(heard[k]) >= frames for k in ('image', 'angles', 'command', 'joints'))

@@ -2,11 +2,6 @@
 
 import itertools
 import math
-import re
-import signal
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -15,6 +10,7 @@ import pytest
 pytestmark = pytest.mark.graph
 
 rclpy = pytest.importorskip('rclpy')
+from graph_support import LaunchedScript, gone  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
@@ -25,46 +21,8 @@ from pantilt_tools.launch import free_domain_id  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / 'ros2_ws' / 'launch' / 'disturbance.py'
-PID = re.compile(r'\[launch\] (\w+): started \(pid (\d+)\)')
 RATE_HZ = 100.0
 MESSAGES = 150
-
-
-class LaunchedScript:
-    """A launch script run as a child process, its output collected by a thread."""
-
-    def __init__(self, *args: str) -> None:
-        self.proc = subprocess.Popen([sys.executable, str(SCRIPT), '--sigint-timeout', '5', *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.append(line)
-
-    @property
-    def text(self) -> str:
-        return ''.join(self.lines)
-
-    def pids(self) -> dict[str, int]:
-        return {m.group(1): int(m.group(2)) for line in self.lines if (m := PID.search(line))}
-
-    def stop(self, timeout: float = 30.0) -> int:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        code = self.proc.wait(timeout=timeout)
-        self._reader.join(timeout=5)
-        return code
-
-
-def gone(pid: int) -> bool:
-    try:
-        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
-    except FileNotFoundError:
-        return True
-    return state in ('Z', 'X')
 
 
 @pytest.fixture
@@ -103,7 +61,7 @@ def test_disturbance_topics_flow_at_the_rate_and_stop_cleanly(ros, domain):
     qos = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
     node.create_subscription(MultiDOFJointTrajectory, '/stewart/base_motion', base.append, qos)
     node.create_subscription(JointState, '/stewart/leg_lengths', legs.append, qos)
-    launched = LaunchedScript('--domain-id', str(domain), '-p', f'disturbance:rate_hz:={RATE_HZ}')
+    launched = LaunchedScript(SCRIPT, '--domain-id', str(domain), '-p', f'disturbance:rate_hz:={RATE_HZ}')
     try:
         ok = spin_until(executor, lambda: (len(base) >= MESSAGES and len(legs) >= MESSAGES)
                         or launched.proc.poll() is not None, 60.0)
@@ -134,7 +92,7 @@ def test_disturbance_topics_flow_at_the_rate_and_stop_cleanly(ros, domain):
 
 
 def test_invalid_parameter_ends_the_launch_non_zero(domain):
-    launched = LaunchedScript('--domain-id', str(domain), '-p', 'disturbance:rate_hz:=-5.0')
+    launched = LaunchedScript(SCRIPT, '--domain-id', str(domain), '-p', 'disturbance:rate_hz:=-5.0')
     code = launched.proc.wait(timeout=60)
     launched.stop()
     assert code != 0, launched.text
