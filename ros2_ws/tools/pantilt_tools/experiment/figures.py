@@ -63,14 +63,7 @@ def pointing_error_figure(
     for j in range(n, rows * cols):
         axes[j // cols][j % cols].axis('off')
     axes[0][0].legend(fontsize=7, loc='lower left')
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def estimates_figure(record: Record, path: str | Path, title: str = '') -> Path:
@@ -100,14 +93,7 @@ def estimates_figure(record: Record, path: str | Path, title: str = '') -> Path:
             ax.set_ylabel(f'{symbol}{k + 1} ({unit})', fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, title)
 
 
 def run_figure(record: Record, path: str | Path, title: str = '') -> Path:
@@ -128,6 +114,11 @@ def run_figure(record: Record, path: str | Path, title: str = '') -> Path:
                 ax.set_xlabel('time (s)', fontsize=8)
                 ax.tick_params(labelsize=7)
                 ax.grid(alpha=0.3)
+    return _save(fig, path, title)
+
+
+def _save(fig: plt.Figure, path: str | Path, title: str) -> Path:
+    """Title, lay out and write ``fig`` to ``path`` (PNG, folders made as needed), then close it."""
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
