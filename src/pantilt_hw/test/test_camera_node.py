@@ -7,10 +7,8 @@ import time
 import cv2
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -49,25 +47,6 @@ def calibration_file(tmp_path):
     path = tmp_path / 'cam.yaml'
     path.write_text(yaml.safe_dump(CALIBRATION))
     return path
-
-
-@pytest.fixture
-def ros():
-    rclpy.init()
-    executor = SingleThreadedExecutor()
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    yield executor, add
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown()
 
 
 def spin_until(executor, condition):
