@@ -106,7 +106,8 @@ def test_top_level_layout():
                  'ros2_ws/setup.bash', 'ros2_ws/config/fastdds_profile.xml', 'ros2_ws/launch'):
         assert (ROOT / path).exists(), path
     assert (WS / 'src').resolve() == SRC.resolve()
-    assert PACKAGES == ['pantilt_control', 'pantilt_hw', 'pantilt_vision', 'stewart_disturbance']
+    assert PACKAGES == ['pantilt_control', 'pantilt_hw', 'pantilt_runtime', 'pantilt_vision',
+                        'stewart_disturbance']
     gitignore = (ROOT / '.gitignore').read_text().split()
     for ignored in ('ros2_ws/build/', 'ros2_ws/install/', 'ros2_ws/log/'):
         assert ignored in gitignore

@@ -10,19 +10,17 @@ file is an error at start (exit 1). A stream that stops is reported on /diagnost
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
 from typing import Any
 
 import cv2
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from pantilt_runtime.main import run_node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -249,24 +247,8 @@ class CameraNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the camera node (``ros2 run pantilt_hw camera``)."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = CameraNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (CameraNodeError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
-        print(f'camera: cannot start: {exc}', file=sys.stderr)
-        code = 1
-    finally:
-        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    refused = (CameraNodeError, InvalidParameterValueException, InvalidParameterTypeException)
+    return run_node(CameraNode, args, name='camera', what='cannot start', config_errors=refused)
 
 
 if __name__ == '__main__':

@@ -11,7 +11,6 @@ The waveform maths is in :mod:`stewart_disturbance.waveforms`, the platform in
 from __future__ import annotations
 
 import math
-import signal
 import sys
 from collections.abc import Sequence
 from enum import StrEnum
@@ -19,10 +18,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Transform, Twist
+from pantilt_runtime.main import run_node
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -31,7 +30,6 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -607,24 +605,8 @@ class DisturbanceNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node; exit code 1 (and the reason logged) when its parameters are invalid."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = DisturbanceNode()
-        rclpy.spin(node)
-    except ConfigError as exc:
-        rclpy.logging.get_logger('disturbance').fatal(f'invalid configuration: {exc}')
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(DisturbanceNode, args, name='disturbance', what='invalid configuration',
+                    config_errors=(ConfigError,))
 
 
 if __name__ == '__main__':

@@ -1,0 +1,58 @@
+"""The ``main()`` of a pantilt node: init, build, spin on the low-latency executor, a clean teardown."""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from pantilt_runtime.allocator import keep_large_buffers
+from pantilt_runtime.executor import LowLatencyExecutor
+
+__all__ = ['run_node']
+
+
+def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None = None, *, name: str,
+             config_errors: tuple[type[BaseException], ...] = (ValueError,),
+             what: str = 'invalid parameters') -> int:
+    """Run the node (or nodes, all on one executor) ``build()`` makes until shutdown; the exit code.
+
+    Args:
+        build: makes the node or nodes (after ``rclpy.init``); raises one of ``config_errors`` when the
+            parameters cannot be used.
+        args: command-line arguments for ``rclpy.init`` (``None``: ``sys.argv``).
+        name: logger name for a refusal at start.
+        config_errors: exceptions meaning "refused at start": logged as ``{what}: {reason}``, exit 1.
+        what: how the refusal is worded in the log.
+
+    A signal during construction or spin is a clean stop (exit 0). A second Ctrl-C during the teardown
+    (a terminal and a launcher both signalling) is ignored, so it cannot break the teardown.
+    """
+    keep_large_buffers()
+    rclpy.init(args=args)
+    nodes: list[Node] = []
+    executor = None
+    code = 0
+    try:
+        built = build()
+        nodes = list(built) if isinstance(built, Sequence) else [built]
+        executor = LowLatencyExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
+    except config_errors as exc:
+        rclpy.logging.get_logger(name).error(f'{what}: {exc}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if executor is not None:
+            executor.shutdown()
+        for node in reversed(nodes):
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
