@@ -22,7 +22,6 @@ from __future__ import annotations
 import array
 import os
 import re
-import signal
 import sys
 import time
 from dataclasses import fields
@@ -30,11 +29,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
+from pantilt_runtime.main import run_node
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -47,6 +45,7 @@ from pantilt_control.fxlms import AVC_PRESETS, AvcParameters, FeedbackAvc
 from pantilt_control.inner_loop import InnerLoopParameters
 from pantilt_control.safety import InputCheck, JointStateBuffer, classify_angles, is_stale
 from pantilt_control.sysid import SysIdError, load_secondary_path
+from pantilt_runtime import cdr
 
 CONTROLLERS = ('asc', 'avc', 'off')
 JOINT_NAMES = ('pan', 'tilt')
@@ -125,6 +124,8 @@ def _resolve_model_file(name: str) -> Path:
         if candidate.is_file():
             return candidate
     return path
+
+
 
 
 class ControllerNode(Node):
@@ -382,7 +383,9 @@ class ControllerNode(Node):
         if not np.all(np.isfinite(torque)):
             torque = np.zeros(2)
         self._publish_command(torque, msg.header, 'image')
-        # the estimates after the command and its ack: off the image → command path
+        # the estimates and deferred work after the command and its ack: off the image → command path
+        if hasattr(self._law, 'after_update'):
+            self._law.after_update()
         for name in ESTIMATE_TOPICS:
             value = self._law.estimates.get(name)
             if value is not None:
@@ -455,11 +458,9 @@ class ControllerNode(Node):
     # -- outputs ------------------------------------------------------------------------------------
     def _publish_command(self, torque: np.ndarray, header: Header, frame_id: str) -> None:
         self._torque = np.asarray(torque, dtype=float)
-        self._pub_effort.publish(Float64MultiArray(data=[float(v) for v in self._torque]))
-        ack = Header()
-        ack.stamp = header.stamp
-        ack.frame_id = frame_id
-        self._pub_processed.publish(ack)
+        # as bytes: no rclpy message built on the input → command path (docs/latency.md)
+        self._pub_effort.publish(cdr.float64_multi_array(self._torque.tolist()))
+        self._pub_processed.publish(cdr.header(header.stamp.sec, header.stamp.nanosec, frame_id))
 
     def diagnostics(self) -> DiagnosticStatus:
         """The node's status now (also published on /diagnostics)."""
@@ -521,28 +522,11 @@ class ControllerNode(Node):
         return self._law
 
 
-def main(args: list[str] | None = None) -> None:
+def main(args: list[str] | None = None) -> int:
     """Run the node; invalid parameters at start: log the reason and exit 1."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except ControllerConfigError as exc:
-        rclpy.logging.get_logger('controller').error(f'invalid parameters: {exc}')
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    if code:
-        sys.exit(code)
+    return run_node(ControllerNode, args, name='controller', what='invalid parameters',
+                    config_errors=(ControllerConfigError,))
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

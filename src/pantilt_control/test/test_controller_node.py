@@ -17,6 +17,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header
@@ -155,7 +156,11 @@ def test_lock_step_ack_follows_the_command(make_rig) -> None:
     effort_publish = rig.node._pub_effort.publish
     ack_publish = rig.node._pub_processed.publish
     rig.node._pub_effort.publish = lambda m: (order.append('effort'), effort_publish(m))
-    rig.node._pub_processed.publish = lambda m: (order.append(f'ack:{m.frame_id}'), ack_publish(m))
+    def ack(data: bytes) -> None:         # the node publishes the ack as serialised bytes
+        order.append(f'ack:{deserialize_message(data, Header).frame_id}')
+        ack_publish(data)
+
+    rig.node._pub_processed.publish = ack
     rig.step(0.1)
     assert order[-2:] == ['effort', 'ack:image']
     assert order[:2] == ['effort', 'ack:joint_states']
@@ -356,9 +361,7 @@ def test_parameters_refused_at_start_with_the_reason(context, model_file, params
 
 
 def test_main_exits_non_zero_on_invalid_parameters(capfd) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(['--ros-args', '-p', 'asc.phi:=0.0'])
-    assert exc.value.code == 1
+    assert main(['--ros-args', '-p', 'asc.phi:=0.0']) == 1     # the console script exits with it
     assert 'phi' in capfd.readouterr().err
 
 

@@ -40,6 +40,8 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from pantilt_runtime.allocator import keep_large_buffers
+from pantilt_runtime.executor import LowLatencyExecutor
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -53,7 +55,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -69,6 +71,7 @@ from pantilt_hw.drivers.sim import GROUND_TRUTH_NAMES, BaseCoverage, SimDriver, 
 from pantilt_hw.plant import RigParameters
 from pantilt_hw.safety import JOINT_NAMES, SafetyLayer, SafetyLimits, WatchdogEvent
 from pantilt_hw.scene import CameraParameters
+from pantilt_runtime import cdr
 
 #: Longest lock-step wait for the base motion at sim time 0 (wall), s: see ``HardwareNode._wait_base``.
 BASE_WAIT_AT_ZERO_S = 1.0
@@ -76,9 +79,18 @@ BASE_WAIT_AT_ZERO_S = 1.0
 SPIN_PERIOD_S = 0.1
 
 
-def make_executor() -> SingleThreadedExecutor:
-    """The executor the node spins in (rclpy.experimental.EventsExecutor was tried: the graph stalled)."""
-    return SingleThreadedExecutor()
+
+
+#: Python's GIL switch interval in this process, s (CPython's default is 0.005). The simulation thread waits
+#: for lock-step acks that the executor thread receives: woken, it waits for the GIL until the executor
+#: thread blocks or this interval ends. 0.5 ms cut the image ack wait from 9.8 to 6.7 ms and the joint-state
+#: one from 1.27 to 1.09 ms (median, docs/latency.md).
+GIL_SWITCH_INTERVAL_S = 0.0005
+
+
+def make_executor() -> LowLatencyExecutor:
+    """The executor the node spins in (pantilt_runtime's; rclpy's EventsExecutor stalled the graph)."""
+    return LowLatencyExecutor()
 
 
 # (name, default or Parameter.Type for "unset", description, (min, max) or None, read_only)
@@ -663,7 +675,8 @@ class HardwareNode(LifecycleNode):
                 self.counters.base_motion_misses += 1
 
     def _publish_clock(self, t: float) -> None:
-        self.pub_clock.publish(ClockMsg(clock=_stamp(t)))
+        stamp = _stamp(t)
+        self.pub_clock.publish(cdr.clock(stamp.sec, stamp.nanosec))
         self.counters.clock += 1
         self._clock_t = t
 
@@ -677,11 +690,7 @@ class HardwareNode(LifecycleNode):
         k_js = k_clock = k_frame = 0
         pending: list[tuple[float, int, float, bytes]] = []   # (delivery, seq, exposure, data)
         buffer = np.empty((cfg.camera.height, cfg.camera.width), dtype=np.uint8)
-        image = Image(height=cfg.camera.height, width=cfg.camera.width, encoding='mono8', is_bigendian=0,
-                      step=cfg.camera.width)
-        image.header.frame_id = cfg.frame_id
-        joint_state = JointState(name=list(JOINT_NAMES))
-        truth = JointState(name=list(GROUND_TRUTH_NAMES))
+        height, width = cfg.camera.height, cfg.camera.width
         written = np.zeros(2)
         t = 0.0
         wall0 = time.monotonic()
@@ -701,14 +710,15 @@ class HardwareNode(LifecycleNode):
                 k_frame += 1
             while pending and pending[0][0] <= t + eps:
                 _, _, exposure, data = heapq.heappop(pending)
-                image.header.stamp = _stamp(epoch + exposure)
-                image.data = data
-                self._camera_info.header.stamp = image.header.stamp
-                self.pub_image.publish(image)
+                stamp = _stamp(epoch + exposure)
+                self._camera_info.header.stamp = stamp
+                # as bytes: rclpy would copy the pixels into a message and again into CDR (docs/latency.md)
+                self.pub_image.publish(cdr.image(stamp.sec, stamp.nanosec, cfg.frame_id, height, width,
+                                                 'mono8', False, width, data))
                 self.pub_camera_info.publish(self._camera_info)
                 self.counters.images += 1
                 if lockstep:
-                    self._wait_ack('image', _stamp_ns(image.header.stamp))
+                    self._wait_ack('image', _stamp_ns(stamp))
                     # the oldest image still to come: the earliest pending exposure, or the next one
                     oldest = min([p[2] for p in pending] + [timing.exposure_time(k_frame)])
                     self.acks.set_floor('image', _stamp_ns(_stamp(epoch + oldest)))
@@ -719,18 +729,16 @@ class HardwareNode(LifecycleNode):
                     sample = driver.read_state()
                     gt = driver.ground_truth()
                     self._base_coverage = driver.base_angle()[2]
-                joint_state.header.stamp = truth.header.stamp = _stamp(epoch + sample.stamp_s)
-                joint_state.position = sample.position.tolist()
-                joint_state.velocity = sample.velocity.tolist()
-                joint_state.effort = sample.effort.tolist()
-                truth.position = gt.positions()
-                truth.velocity = gt.velocities()
-                self.pub_joint_states.publish(joint_state)
-                self.pub_ground_truth.publish(truth)
+                stamp = _stamp(epoch + sample.stamp_s)
+                self.pub_joint_states.publish(cdr.joint_state(
+                    stamp.sec, stamp.nanosec, '', JOINT_NAMES, sample.position.tolist(),
+                    sample.velocity.tolist(), sample.effort.tolist()))
+                self.pub_ground_truth.publish(cdr.joint_state(
+                    stamp.sec, stamp.nanosec, '', GROUND_TRUTH_NAMES, gt.positions(), gt.velocities(), ()))
                 self.counters.joint_states += 1
                 k_js += 1
                 if lockstep and cfg.lockstep_joint_states:
-                    stamp_ns = _stamp_ns(joint_state.header.stamp)
+                    stamp_ns = _stamp_ns(stamp)
                     self._wait_ack('joint_states', stamp_ns)
                     self.acks.set_floor('joint_states', stamp_ns + 1)
             if self._stop.is_set():
@@ -845,8 +853,11 @@ def main(args: list[str] | None = None, _ready: Callable[[HardwareNode], None] |
     handlers = {sig: signal.signal(sig, lambda signum, frame: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
+    executor = None
     code = 0
     try:
+        keep_large_buffers()
+        sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         executor = make_executor()
         node = HardwareNode()
@@ -866,6 +877,8 @@ def main(args: list[str] | None = None, _ready: Callable[[HardwareNode], None] |
         print(f'hardware: invalid parameter: {exc}', file=sys.stderr)
         code = 1
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

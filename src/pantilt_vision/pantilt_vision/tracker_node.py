@@ -21,16 +21,15 @@ invalid counts.
 from __future__ import annotations
 
 import math
-import signal
 import time
 from collections import deque
 from typing import Any
 
 import cv2
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Vector3Stamped
+from pantilt_runtime.main import run_node
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -40,14 +39,14 @@ from rcl_interfaces.msg import (
 )
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import Bool
+from std_msgs.msg import Bool, Header
 
+from pantilt_runtime import cdr
 from pantilt_vision.centroid import (
     CentroidMode,
     CentroidTracker,
@@ -81,6 +80,8 @@ _TRACKER_PARAMETERS: dict[str, tuple[Any, str, tuple[float, float, float] | None
     'otsu_subsample': (4, 'Otsu histogram of every n-th pixel per row and column', (1, 16, 1)),
     'min_contrast': (20.0, 'Otsu: lost when the class means differ by less, gray levels', (0.0, 255.0, 0.0)),
 }
+
+
 
 
 class TrackerNode(Node):
@@ -128,7 +129,8 @@ class TrackerNode(Node):
         self.centroid_pub = self.create_publisher(PointStamped, '/vision/centroid', _OUTPUT_QOS)
         self.debug_pub = self.create_publisher(Image, '/vision/debug_image', qos_profile_sensor_data)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', _OUTPUT_QOS)
-        self.create_subscription(Image, '/camera/image_raw', self._on_image, qos_profile_sensor_data)
+        self.create_subscription(Image, '/camera/image_raw', self._on_image, qos_profile_sensor_data,
+                                 raw=True)
         self.create_subscription(CameraInfo, '/camera/camera_info', self._on_camera_info,
                                  qos_profile_sensor_data)
         period = self.get_parameter('diagnostics_period_s').value
@@ -234,12 +236,14 @@ class TrackerNode(Node):
         cx, cy = point if point is not None else ((width - 1) / 2.0, (height - 1) / 2.0)
         return focal, focal, cx, cy, 'parameters'
 
-    def _on_image(self, msg: Image) -> None:
+    def _on_image(self, data: bytes) -> None:
+        """One serialised ``sensor_msgs/Image`` (a raw subscription: no rclpy message is built)."""
         received = time.perf_counter()
         try:
+            msg = cdr.read_image(data)
             gray = image_view(msg.data, msg.height, msg.width, msg.encoding, msg.step,
-                              bool(msg.is_bigendian), self._mono16_shift)
-        except ImageFormatError as exc:
+                              msg.is_bigendian, self._mono16_shift)
+        except (cdr.CdrError, ImageFormatError) as exc:
             self.invalid_images += 1
             self._window_invalid += 1
             self.last_invalid_reason = str(exc)
@@ -247,18 +251,20 @@ class TrackerNode(Node):
             return
         fx, fy, cx, cy, self._intrinsics_source = self.intrinsics(msg.width, msg.height)
         m = self.tracker.process(gray, fx, fy, cx, cy)
-        self.found_pub.publish(Bool(data=m.found))
-        angles = Vector3Stamped(header=msg.header)
-        angles.vector.x, angles.vector.y = (m.yaw, m.pitch) if m.found else (math.nan, math.nan)
-        self.angles_pub.publish(angles)
+        # the controller's inputs first, as bytes (docs/latency.md); the monitors' outputs after them
+        self.found_pub.publish(cdr.bool_msg(m.found))
+        yaw, pitch = (m.yaw, m.pitch) if m.found else (math.nan, math.nan)
+        self.angles_pub.publish(cdr.vector3_stamped(msg.sec, msg.nanosec, msg.frame_id, yaw, pitch, 0.0))
         done = time.perf_counter()
         published = self.get_clock().now()
-        centroid = PointStamped(header=msg.header)
+        header = Header(frame_id=msg.frame_id)
+        header.stamp.sec, header.stamp.nanosec = msg.sec, msg.nanosec
+        centroid = PointStamped(header=header)
         centroid.point.x, centroid.point.y = (m.u - cx, m.v - cy) if m.found else (math.nan, math.nan)
         centroid.point.z = float(m.m00)
         self.centroid_pub.publish(centroid)
         if self._debug and self.debug_pub.get_subscription_count() > 0:
-            self._publish_debug(msg, gray, m, cx, cy)
+            self._publish_debug(header, gray, m, cx, cy)
         self.frames += 1
         self._window_frames += 1
         if m.found:
@@ -266,11 +272,11 @@ class TrackerNode(Node):
             self._window_found += 1
         else:
             self.last_lost_reason = m.reason
-        self._frame_id = msg.header.frame_id
+        self._frame_id = msg.frame_id
         self._processing_s.append(done - received)
-        self._latency_s.append((published - Time.from_msg(msg.header.stamp)).nanoseconds * 1e-9)
+        self._latency_s.append((published - Time.from_msg(header.stamp)).nanoseconds * 1e-9)
 
-    def _publish_debug(self, msg: Image, gray: np.ndarray, m: Measurement, cx: float, cy: float) -> None:
+    def _publish_debug(self, header: Header, gray: np.ndarray, m: Measurement, cx: float, cy: float) -> None:
         canvas = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
         centre = (round(cx), round(cy))
         cv2.drawMarker(canvas, centre, (255, 160, 0), cv2.MARKER_CROSS, 15, 1)
@@ -283,7 +289,7 @@ class TrackerNode(Node):
         else:
             label = f'lost: {m.reason}'
         cv2.putText(canvas, label, (5, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 200, 0), 1)
-        out = Image(header=msg.header, height=canvas.shape[0], width=canvas.shape[1], encoding='bgr8',
+        out = Image(header=header, height=canvas.shape[0], width=canvas.shape[1], encoding='bgr8',
                     is_bigendian=0, step=canvas.shape[1] * 3)
         out.data = canvas.tobytes()
         self.debug_pub.publish(out)
@@ -337,24 +343,8 @@ class TrackerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the tracker node until shut down; 1 (with the reason logged) on invalid parameters."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = TrackerNode()
-        rclpy.spin(node)
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger('tracker').error(f'invalid parameters: {exc}')
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # a signal during construction or spin: a clean stop
-    finally:
-        # a second Ctrl-C (a terminal and a launcher both signalling) must not break the teardown
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(TrackerNode, args, name='tracker', what='invalid parameters',
+                    config_errors=(ValueError, ParameterException))
 
 
 if __name__ == '__main__':

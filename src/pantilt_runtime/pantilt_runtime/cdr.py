@@ -1,0 +1,215 @@
+"""CDR (XCDR1, little endian) bytes of the few message types on the project's hot paths, and an Image reader.
+
+rclpy turns a Python message into its C struct field by field before Fast DDS serialises it, and the other
+way round on receipt: about 40–50 µs to build a ``Vector3Stamped`` or ``Float64MultiArray`` object and
+another 100–150 µs inside ``publish`` on these machines, twice per hop on the image → command path
+(``docs/latency.md``). A publisher of the message's type also takes the serialised bytes
+(``publisher.publish(data: bytes)``), and a ``raw=True`` subscription hands them over as they came: these
+functions write and read those bytes directly. Each writer's output deserialises with rclpy to the message
+with the same field values (``test/test_cdr.py`` checks every field, alignment cases included).
+
+The encoding is the one ROS 2 uses over DDS: a 4-byte encapsulation header ``00 01 00 00`` (CDR, little
+endian), then the fields in order, each aligned to its own size relative to the end of that header;
+strings are a uint32 length counting the terminating NUL, the bytes, the NUL; sequences a uint32 count and
+the elements.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+__all__ = [
+    'CdrError', 'ImageView', 'bool_msg', 'clock', 'float64_multi_array', 'header', 'image', 'joint_state',
+    'read_image', 'read_stamp', 'vector3_stamped',
+]
+
+_ENCAPSULATION = b'\x00\x01\x00\x00'
+_PAD = b'\x00' * 8
+
+
+class CdrError(ValueError):
+    """Bytes that are not a well-formed message of the expected type (the message says where)."""
+
+
+class _Writer:
+    """Appends aligned CDR primitives to a buffer."""
+
+    __slots__ = ('parts', 'size')
+
+    def __init__(self) -> None:
+        self.parts: list[bytes] = [_ENCAPSULATION]
+        self.size = 0                                  # bytes after the encapsulation header
+
+    def _align(self, n: int) -> None:
+        pad = -self.size % n
+        if pad:
+            self.parts.append(_PAD[:pad])
+            self.size += pad
+
+    def raw(self, data: bytes, alignment: int = 1) -> None:
+        self._align(alignment)
+        self.parts.append(data)
+        self.size += len(data)
+
+    def pack(self, fmt: str, *values: float | int, alignment: int) -> None:
+        self.raw(struct.pack('<' + fmt, *values), alignment)
+
+    def string(self, text: str) -> None:
+        data = text.encode('utf-8')
+        self.pack('I', len(data) + 1, alignment=4)
+        self.raw(data + b'\x00')
+
+    def stamp(self, sec: int, nanosec: int) -> None:
+        self.pack('iI', sec, nanosec, alignment=4)
+
+    def header(self, sec: int, nanosec: int, frame_id: str) -> None:
+        self.stamp(sec, nanosec)
+        self.string(frame_id)
+
+    def doubles(self, values: Sequence[float]) -> None:
+        n = len(values)
+        self.pack('I', n, alignment=4)
+        if n:
+            self.pack(f'{n}d', *values, alignment=8)
+
+    def getvalue(self) -> bytes:
+        return b''.join(self.parts)
+
+
+def header(sec: int, nanosec: int, frame_id: str = '') -> bytes:
+    """``std_msgs/Header``: stamp (s, ns) and frame_id."""
+    w = _Writer()
+    w.header(sec, nanosec, frame_id)
+    return w.getvalue()
+
+
+def bool_msg(value: bool) -> bytes:
+    """``std_msgs/Bool``."""
+    return _ENCAPSULATION + (b'\x01' if value else b'\x00')
+
+
+def clock(sec: int, nanosec: int) -> bytes:
+    """``rosgraph_msgs/Clock``: the time (s, ns)."""
+    w = _Writer()
+    w.stamp(sec, nanosec)
+    return w.getvalue()
+
+
+def float64_multi_array(values: Sequence[float]) -> bytes:
+    """``std_msgs/Float64MultiArray`` with an empty layout (no dims, data_offset 0) and ``data = values``."""
+    w = _Writer()
+    w.pack('II', 0, 0, alignment=4)                   # layout.dim: empty sequence; layout.data_offset
+    w.doubles(values)
+    return w.getvalue()
+
+
+def vector3_stamped(sec: int, nanosec: int, frame_id: str, x: float, y: float, z: float) -> bytes:
+    """``geometry_msgs/Vector3Stamped``."""
+    w = _Writer()
+    w.header(sec, nanosec, frame_id)
+    w.pack('3d', x, y, z, alignment=8)
+    return w.getvalue()
+
+
+def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+    """``sensor_msgs/JointState``."""
+    w = _Writer()
+    w.header(sec, nanosec, frame_id)
+    w.pack('I', len(names), alignment=4)
+    for name in names:
+        w.string(name)
+    w.doubles(position)
+    w.doubles(velocity)
+    w.doubles(effort)
+    return w.getvalue()
+
+
+def image(sec: int, nanosec: int, frame_id: str, height: int, width: int, encoding: str, is_bigendian: bool,
+          step: int, data: bytes) -> bytes:
+    """``sensor_msgs/Image`` (``data``: the pixel rows, ``height * step`` bytes)."""
+    w = _Writer()
+    w.header(sec, nanosec, frame_id)
+    w.pack('II', height, width, alignment=4)
+    w.string(encoding)
+    w.pack('B', 1 if is_bigendian else 0, alignment=1)
+    w.pack('II', step, len(data), alignment=4)
+    w.raw(data)
+    return w.getvalue()
+
+
+@dataclass(frozen=True)
+class ImageView:
+    """The fields of a serialised ``sensor_msgs/Image``; ``data`` is a view into the received bytes."""
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    height: int
+    width: int
+    encoding: str
+    is_bigendian: bool
+    step: int
+    data: memoryview
+
+
+class _Reader:
+    __slots__ = ('buf', 'pos', 'what')
+
+    def __init__(self, buf: bytes | memoryview, what: str) -> None:
+        self.buf = memoryview(buf)
+        self.what = what
+        if len(self.buf) < 4 or bytes(self.buf[:2]) != b'\x00\x01':
+            raise CdrError(f'{what}: not little-endian CDR (encapsulation {bytes(self.buf[:4]).hex()!r})')
+        self.pos = 4
+
+    def _take(self, n: int, alignment: int, field: str) -> memoryview:
+        self.pos += -(self.pos - 4) % alignment
+        end = self.pos + n
+        if end > len(self.buf):
+            raise CdrError(f'{self.what}: truncated at {field} ({len(self.buf)} bytes, {end} needed)')
+        out = self.buf[self.pos:end]
+        self.pos = end
+        return out
+
+    def unpack(self, fmt: str, size: int, field: str) -> tuple:
+        return struct.unpack('<' + fmt, self._take(size, min(size, 8) if len(fmt) == 1 else 4, field))
+
+    def string(self, field: str) -> str:
+        (n,) = self.unpack('I', 4, field)
+        if n == 0:
+            return ''
+        data = self._take(n, 1, field)
+        if data[-1] != 0:
+            raise CdrError(f'{self.what}: {field} is not NUL-terminated')
+        try:
+            return bytes(data[:-1]).decode('utf-8')
+        except UnicodeDecodeError as exc:
+            raise CdrError(f'{self.what}: {field} is not UTF-8') from exc
+
+
+def read_stamp(data: bytes | memoryview) -> tuple[int, int]:
+    """The ``header.stamp`` (s, ns) of any serialised message that starts with a ``std_msgs/Header``."""
+    if len(data) < 12:
+        raise CdrError(f'stamped message: {len(data)} bytes, 12 needed for the stamp')
+    return struct.unpack_from('<iI', data, 4)
+
+
+def read_image(data: bytes | memoryview) -> ImageView:
+    """The fields of a serialised ``sensor_msgs/Image``, without copying the pixels.
+
+    Raises:
+        CdrError: not little-endian CDR, truncated, or the pixel sequence shorter than it says.
+    """
+    r = _Reader(data, 'sensor_msgs/Image')
+    sec, nanosec = r.unpack('iI', 8, 'header.stamp')
+    frame_id = r.string('header.frame_id')
+    height, width = r.unpack('II', 8, 'height/width')
+    encoding = r.string('encoding')
+    (big,) = r.unpack('B', 1, 'is_bigendian')
+    (step,) = r.unpack('I', 4, 'step')
+    (n,) = r.unpack('I', 4, 'data length')
+    pixels = r._take(n, 1, 'data')
+    return ImageView(sec, nanosec, frame_id, height, width, encoding, bool(big), step, pixels)

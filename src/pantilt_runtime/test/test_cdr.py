@@ -1,0 +1,84 @@
+"""The hand-written CDR bytes deserialise with rclpy to the intended messages; read_image reads rclpy's."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, JointState
+from std_msgs.msg import Bool, Float64MultiArray, Header
+
+from pantilt_runtime import cdr
+
+# frame ids of every length mod 8, so each alignment case after a string comes up
+FRAME_IDS = ['', 'a', 'ab', 'abc', 'abcd', 'abcde', 'camera_optical_frame', 'ä', 'x' * 7, 'x' * 8]
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS)
+def test_header(frame_id: str) -> None:
+    msg = deserialize_message(cdr.header(12, 345, frame_id), Header)
+    assert (msg.stamp.sec, msg.stamp.nanosec, msg.frame_id) == (12, 345, frame_id)
+
+
+def test_negative_seconds_and_bool_and_clock() -> None:
+    assert deserialize_message(cdr.header(-3, 7), Header).stamp.sec == -3
+    assert deserialize_message(cdr.bool_msg(True), Bool).data is True
+    assert deserialize_message(cdr.bool_msg(False), Bool).data is False
+    c = deserialize_message(cdr.clock(5, 999_999_999), Clock)
+    assert (c.clock.sec, c.clock.nanosec) == (5, 999_999_999)
+
+
+@pytest.mark.parametrize('values', [[], [1.5], [1.0, -2.0], [math.nan, math.inf, 3.0]])
+def test_float64_multi_array(values: list[float]) -> None:
+    msg = deserialize_message(cdr.float64_multi_array(values), Float64MultiArray)
+    assert list(msg.layout.dim) == [] and msg.layout.data_offset == 0
+    np.testing.assert_array_equal(np.asarray(msg.data), np.asarray(values, dtype=float))
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS)
+def test_vector3_stamped(frame_id: str) -> None:
+    data = cdr.vector3_stamped(1, 2, frame_id, 0.1, -0.2, math.nan)
+    msg = deserialize_message(data, Vector3Stamped)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (1, 2, frame_id)
+    assert msg.vector.x == 0.1 and msg.vector.y == -0.2 and math.isnan(msg.vector.z)
+    assert cdr.read_stamp(data) == (1, 2)
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS[:5])
+@pytest.mark.parametrize('names', [[], ['pan'], ['pan', 'tilt'], ['pan_camera', 'tilt_camera', 'pan_joint']])
+def test_joint_state(frame_id: str, names: list[str]) -> None:
+    n = len(names)
+    pos, vel, eff = [0.5 * i for i in range(n)], [-1.0 * i for i in range(n)], []
+    msg = deserialize_message(cdr.joint_state(7, 8, frame_id, names, pos, vel, eff), JointState)
+    assert msg.header.frame_id == frame_id and list(msg.name) == names
+    assert list(msg.position) == pos and list(msg.velocity) == vel and list(msg.effort) == eff
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS[:4])
+@pytest.mark.parametrize('encoding', ['mono8', 'bgr8', 'mono16', ''])
+def test_image_round_trip(frame_id: str, encoding: str) -> None:
+    pixels = np.arange(6 * 5, dtype=np.uint8).tobytes()
+    data = cdr.image(3, 4, frame_id, 5, 6, encoding, False, 6, pixels)
+    msg = deserialize_message(data, Image)
+    fields = (msg.height, msg.width, msg.encoding, msg.step, msg.header.frame_id)
+    assert fields == (5, 6, encoding, 6, frame_id)
+    assert bytes(msg.data) == pixels
+    view = cdr.read_image(serialize_message(msg))          # and the reader reads rclpy's bytes
+    assert (view.sec, view.nanosec, view.frame_id, view.height, view.width) == (3, 4, frame_id, 5, 6)
+    assert (view.encoding, view.is_bigendian, view.step, bytes(view.data)) == (encoding, False, 6, pixels)
+
+
+def test_read_image_refuses_malformed_bytes() -> None:
+    good = cdr.image(0, 0, 'f', 2, 2, 'mono8', False, 2, b'\x01\x02\x03\x04')
+    with pytest.raises(cdr.CdrError, match='truncated at data'):
+        cdr.read_image(good[:-1])
+    with pytest.raises(cdr.CdrError, match='encapsulation'):
+        cdr.read_image(b'\x00\x00' + good[2:])
+    with pytest.raises(cdr.CdrError, match='truncated'):
+        cdr.read_image(good[:10])
+    with pytest.raises(cdr.CdrError, match='12 needed'):
+        cdr.read_stamp(b'\x00\x01\x00\x00')
