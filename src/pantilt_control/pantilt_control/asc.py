@@ -734,6 +734,7 @@ class AdaptiveSlidingController:
         self._rate = np.zeros(N_AXES)
         self._period_estimate: float | None = None
         self._reference = (np.zeros(N_AXES), np.zeros(N_AXES), np.zeros(N_AXES))
+        self._estimate_at: float | None = None
         if self._adaptive is not None:
             self._adaptive.reset()
             self._missing = np.zeros(self._adaptive.slots, dtype=int)
@@ -844,8 +845,7 @@ class AdaptiveSlidingController:
         self._prev_error = x_tilde
         if self._estimator is not None and not relocking and np.all(np.isfinite(joint_angle)):
             self._estimator.add(t, error - joint_angle)
-            if self._estimator.poll(t):
-                self._place_tones(self._estimator.frequencies_hz, self._estimator.channel_mask)
+            self._estimate_at = t            # the estimate itself waits for after_update()
         z = self._basis_vector(t)
         s = sliding_surface(x_tilde, self._rate, gains.sliding_lambda)
         d_hat = self.w_hat @ z
@@ -867,6 +867,18 @@ class AdaptiveSlidingController:
         self._u = u
         self.estimates = {'m_hat': self.m_hat.copy(), 'd_hat': d_hat, 's': s, 'u': u.copy()}
         return self._modulated(t, held)
+
+    def after_update(self) -> None:
+        """The part of the last :meth:`update` its torque does not need: the frequency estimate.
+
+        A re-estimate (every ``freq_update_interval_s``, a least-squares fit over the window: 1–10 ms, the
+        rest of an update is about 0.1 ms) places its tones in the basis for the next sample. A node calls
+        this after publishing the torque, so the estimate is off the image → command path; the in-process
+        harness calls it right after :meth:`update`, so both run the same sequence.
+        """
+        t, self._estimate_at = self._estimate_at, None
+        if t is not None and self._estimator is not None and self._estimator.poll(t):
+            self._place_tones(self._estimator.frequencies_hz, self._estimator.channel_mask)
 
     def _modulated(self, t: float, held: np.ndarray) -> np.ndarray:
         """The torque to apply now: u itself, or its D/A code from the modulator.

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 4000000000
+    nanoseconds: 3990000000
   files:
   - duration:
-      nanoseconds: 4000000000
-    message_count: 1309
+      nanoseconds: 3990000000
+    message_count: 1303
     path: controller_replay.mcap
     starting_time:
-      nanoseconds_since_epoch: 0
-  message_count: 1309
+      nanoseconds_since_epoch: 10000000
+  message_count: 1303
   relative_file_paths:
   - controller_replay.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 10000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 40
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 394
+  - message_count: 391
     topic_metadata:
       name: /pantilt/effort_command
       offered_qos_profiles: []
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 394
+  - message_count: 391
     topic_metadata:
       name: /control/processed
       offered_qos_profiles: []

@@ -3,20 +3,20 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 4000000000
+    nanoseconds: 3990000000
   files:
   - duration:
-      nanoseconds: 4000000000
+      nanoseconds: 3990000000
     message_count: 521
     path: vision_replay.mcap
     starting_time:
-      nanoseconds_since_epoch: 0
+      nanoseconds_since_epoch: 10000000
   message_count: 521
   relative_file_paths:
   - vision_replay.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 0
+    nanoseconds_since_epoch: 10000000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 40

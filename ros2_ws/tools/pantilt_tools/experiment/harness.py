@@ -272,6 +272,8 @@ def simulate(
                 active = True
             if active:
                 apply(np.asarray(controller.update(stamp, error, q_meas, found), dtype=float))
+                if hasattr(controller, 'after_update'):      # as the node does after publishing
+                    controller.after_update()
                 for name, value in controller.estimates.items():
                     history = estimates.setdefault(name, [nan2] * (len(frame_t) - 1))
                     history.append(np.array(value, dtype=float))
