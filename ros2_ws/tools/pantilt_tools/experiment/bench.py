@@ -66,12 +66,15 @@ def bench_tracker(frames: int = 300) -> dict[str, Any]:
 
 
 class _Timed:
-    """An AxisController proxy that times ``update`` and ``inner_command``."""
+    """An AxisController proxy that times ``update``, ``after_update`` and ``inner_command``."""
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
         self.update_s: list[float] = []
+        self.after_s: list[float] = []
         self.inner_s: list[float] = []
+        if hasattr(inner, 'after_update'):
+            self.after_update = self._after_update
 
     @property
     def estimates(self) -> dict[str, np.ndarray]:
@@ -85,6 +88,11 @@ class _Timed:
         out = self.inner.update(*args)
         self.update_s.append(time.perf_counter() - t0)
         return out
+
+    def _after_update(self) -> None:
+        t0 = time.perf_counter()
+        self.inner.after_update()
+        self.after_s.append(time.perf_counter() - t0)
 
     def inner_command(self, *args: Any) -> np.ndarray:
         t0 = time.perf_counter()
@@ -110,6 +118,8 @@ def bench_controllers() -> dict[str, Any]:
         timed = _Timed(make_controller(scenario))
         simulate(loop_config(scenario), scenario.disturbance.base_motion(), timed)
         out[controller] = {'update': _stats_us(timed.update_s), 'inner_command': _stats_us(timed.inner_s)}
+        if timed.after_s:
+            out[controller]['after_update'] = _stats_us(timed.after_s)
     return out
 
 
@@ -151,8 +161,11 @@ def bench_table(quick: bool) -> dict[str, Any]:
     }
 
 
-def bench_graph_lockstep(quick: bool) -> dict[str, Any]:
-    """Real-time factor of the graph in lock-step on the paper's two-axis 0.6 Hz case (ASC)."""
+def bench_graph_lockstep(quick: bool, compose: bool = False) -> dict[str, Any]:
+    """Real-time factor of the graph in lock-step on the paper's two-axis 0.6 Hz case (ASC).
+
+    ``compose``: the tracker and the controller in one process (the vision/control container).
+    """
     from dataclasses import replace
 
     from pantilt_tools.experiment.cases import case_scenario, paper_cases
@@ -163,10 +176,11 @@ def bench_graph_lockstep(quick: bool) -> dict[str, Any]:
     scenario = case_scenario(case, 'asc')
     if quick:
         scenario = replace(scenario, phases=Phases(5.0, 10.0, 5.0))
-    result = run_graph(scenario)
+    result = run_graph(scenario, compose=compose)
     sim = result.score.end_s
     return {
         'scenario': scenario.name,
+        'composed': compose,
         'sim_s': round(sim, 2),
         'wall_s': round(result.wall_time_s, 2),
         'real_time_factor': round(sim / result.wall_time_s, 2),
@@ -186,24 +200,30 @@ def _rss_mb(pid: int) -> float:
     return math.nan
 
 
-def bench_live(seconds: float) -> dict[str, Any]:
+def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
+
+    ``compose``: the tracker and the controller in one process (the vision/control container).
 
     The latency is taken per image as the time from the image's arrival here to the arrival here of the
     controller's ``/control/processed`` ack for that image's stamp (published right after the effort
-    command that answers it): both legs cross DDS once, so it stands for publication → publication.
+    command that answers it): both legs cross DDS once, so it stands for publication → publication. This
+    process takes the image as raw bytes (the stamp read from them) on the low-latency executor, so that
+    measuring costs the two shared cores as little as it can.
     """
     import io
     import tempfile
 
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from pantilt_runtime.allocator import keep_large_buffers
+    from pantilt_runtime.executor import LowLatencyExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import Image
     from std_msgs.msg import Float64MultiArray, Header
     from std_srvs.srv import SetBool
 
+    from pantilt_runtime import cdr
     from pantilt_tools.experiment.cases import case_scenario, paper_cases
     from pantilt_tools.experiment.graph import graph_nodes
     from pantilt_tools.launch import Launch, free_domain_id
@@ -211,7 +231,7 @@ def bench_live(seconds: float) -> dict[str, Any]:
     case = next(c for c in paper_cases() if c.slug == 'both-0.6')
     scenario = case_scenario(case, 'asc')
     with tempfile.TemporaryDirectory() as tmp:
-        live = graph_nodes(scenario, Path(tmp), str(Path(tmp) / 'nodes.log'), live=True)
+        live = graph_nodes(scenario, Path(tmp), str(Path(tmp) / 'nodes.log'), live=True, compose=compose)
         domain = free_domain_id()
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
@@ -222,8 +242,10 @@ def bench_live(seconds: float) -> dict[str, Any]:
             with Launch(live, domain_id=domain, handle_signals=False, stdout=io.StringIO()) as launch:
                 node = rclpy.create_node('bench_latency', context=context)
 
-                def on_image(msg: Image) -> None:
-                    image_rx[msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec] = time.perf_counter()
+                def on_image(data: bytes) -> None:
+                    arrived = time.perf_counter()
+                    sec, nanosec = cdr.read_stamp(data)
+                    image_rx[sec * 10**9 + nanosec] = arrived
 
                 def on_ack(msg: Header) -> None:
                     key = msg.stamp.sec * 10**9 + msg.stamp.nanosec
@@ -233,7 +255,8 @@ def bench_live(seconds: float) -> dict[str, Any]:
                 def on_command(msg: Float64MultiArray) -> None:
                     commands[0] += 1
 
-                node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data)
+                node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data,
+                                         raw=True)
                 node.create_subscription(
                     Header,
                     '/control/processed',
@@ -241,7 +264,8 @@ def bench_live(seconds: float) -> dict[str, Any]:
                     QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE),
                 )
                 node.create_subscription(Float64MultiArray, '/pantilt/effort_command', on_command, 10)
-                executor = SingleThreadedExecutor(context=context)
+                keep_large_buffers()
+                executor = LowLatencyExecutor(context=context)
                 executor.add_node(node)
                 from pantilt_tools.experiment.graph import _start_hardware
 
@@ -263,6 +287,7 @@ def bench_live(seconds: float) -> dict[str, Any]:
     lat_ms = np.asarray(latencies) * 1e3
     return {
         'seconds': seconds,
+        'composed': compose,
         'acks_matched': int(lat_ms.size),
         'effort_commands': commands[0],
         'latency_ms': {
@@ -290,7 +315,8 @@ def markdown(results: dict[str, Any]) -> str:
         '# Benchmarks',
         '',
         f'{results["date"]} on {m["cpus"]} cores ({m["processor"]}), {m["system"]}, Python {m["python"]}; '
-        'perf_counter, a shared machine (figures vary about 2× run to run).',
+        'perf_counter, a shared machine (figures vary about 2× run to run). CPU reference: '
+        f'`sum(range(50))` in {m.get("cpu_reference_ns", float("nan")):.0f} ns (lower is faster).',
         '',
         '| what | figure |',
         '|---|---|',
@@ -317,6 +343,9 @@ def markdown(results: dict[str, Any]) -> str:
     for name in ('asc', 'avc'):
         if name in c:
             row(f'controller {name.upper()}: `update` (per vision sample)', us(c[name]['update']))
+            if 'after_update' in c[name]:
+                row(f'controller {name.upper()}: `after_update` (deferred, after the command is out)',
+                    us(c[name]['after_update']))
             row(
                 f'controller {name.upper()}: `inner_command` (per joint-state sample)',
                 us(c[name]['inner_command']),
@@ -324,27 +353,42 @@ def markdown(results: dict[str, Any]) -> str:
     tb = results.get('table', {})
     if 'wall_s' in tb:
         row(f'in-process table ({tb["runs"]} runs of 120 s, 2 workers)', f'{tb["wall_s"]:.1f} s wall')
-    g = results.get('graph_lockstep', {})
-    if 'real_time_factor' in g:
-        row(
-            'graph in lock-step (paper both-0.6, ASC)',
-            f'{g["sim_s"]:.0f} s simulated in {g["wall_s"]:.1f} s wall: '
-            f'real-time factor {g["real_time_factor"]:.2f} (start-up {g["startup_s"]:.1f} s; '
-            f'after it {g["loop_real_time_factor"]:.2f})',
-        )
-    live = results.get('live', {})
-    if live.get('latency_ms', {}).get('median') is not None:
-        lat = live['latency_ms']
-        row(
-            'live graph: image publication → effort command',
-            f'median {lat["median"]:.2f} ms, p99 {lat["p99"]:.2f} ms ({live["acks_matched"]} frames)',
-        )
-    for label, mb in live.get('rss_mb', {}).items():
-        row(f'memory (RSS): {label}', f'{mb:.0f} MB')
+    for key, layout in (('graph_lockstep', 'separate processes'),
+                        ('graph_lockstep_composed', 'tracker + controller in one process')):
+        g = results.get(key, {})
+        if 'real_time_factor' in g:
+            row(
+                f'graph in lock-step (paper both-0.6, ASC), {layout}',
+                f'{g["sim_s"]:.0f} s simulated in {g["wall_s"]:.1f} s wall: '
+                f'real-time factor {g["real_time_factor"]:.2f} (start-up {g["startup_s"]:.1f} s; '
+                f'after it {g["loop_real_time_factor"]:.2f})',
+            )
+    for key, layout in (('live', 'separate processes'),
+                        ('live_composed', 'tracker + controller in one process')):
+        live = results.get(key, {})
+        if live.get('latency_ms', {}).get('median') is not None:
+            lat = live['latency_ms']
+            row(
+                f'live graph: image publication → effort command, {layout}',
+                f'median {lat["median"]:.2f} ms, p99 {lat["p99"]:.2f} ms ({live["acks_matched"]} frames)',
+            )
+        for label, mb in live.get('rss_mb', {}).items():
+            row(f'memory (RSS), {layout}: {label}', f'{mb:.0f} MB')
     for name, value in results.items():
         if isinstance(value, dict) and 'error' in value:
             row(f'{name}: FAILED', value['error'].replace('|', '/').splitlines()[0])
     return '\n'.join(lines) + '\n'
+
+
+def cpu_reference_ns() -> float:
+    """Best of 5 timings of ``sum(range(50))`` in this interpreter, ns (lower is faster).
+
+    How fast this machine runs Python today, so that figures taken on different days can be compared: the
+    same 2-core machine kind gave 716–1010 ns within one session (2026-12-17).
+    """
+    import timeit
+
+    return round(min(timeit.repeat('sum(range(50))', number=100_000, repeat=5)) / 100_000 * 1e9, 1)
 
 
 def run_bench(out_dir: str | Path | None = None, quick: bool = False) -> int:
@@ -358,6 +402,7 @@ def run_bench(out_dir: str | Path | None = None, quick: bool = False) -> int:
             'processor': platform.processor() or platform.machine(),
             'system': f'{platform.system()} {platform.release()}',
             'python': platform.python_version(),
+            'cpu_reference_ns': cpu_reference_ns(),
         },
         'quick': quick,
     }
@@ -366,7 +411,9 @@ def run_bench(out_dir: str | Path | None = None, quick: bool = False) -> int:
     _section('controllers', bench_controllers, results)
     _section('table', lambda: bench_table(quick), results)
     _section('graph_lockstep', lambda: bench_graph_lockstep(quick), results)
+    _section('graph_lockstep_composed', lambda: bench_graph_lockstep(quick, compose=True), results)
     _section('live', lambda: bench_live(5.0 if quick else 20.0), results)
+    _section('live_composed', lambda: bench_live(5.0 if quick else 20.0, compose=True), results)
     (out / 'bench.json').write_text(json.dumps(results, indent=2) + '\n', encoding='utf-8')
     (out / 'bench.md').write_text(markdown(results), encoding='utf-8')
     print(markdown(results))

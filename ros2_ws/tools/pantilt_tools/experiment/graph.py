@@ -48,8 +48,11 @@ BAG_TOPICS = (
 )
 #: The controller's estimates recorded (``/control/<name>``).
 ESTIMATES = ('m_hat', 'd_hat', 's', 'u')
-#: Look-ahead of the disturbance node's base-motion messages in graph runs, s.
+#: Look-ahead of the disturbance node's base-motion messages in sim-time graph runs, s.
 LOOKAHEAD_S = 0.5
+#: The same on the wall clock (live): covers the message's delivery, not skipped sim-time ticks, s; a
+#: shorter message costs the disturbance and hardware nodes less CPU beside the image → command path.
+LIVE_LOOKAHEAD_S = 0.05
 #: The hardware node's lock-step wait limit in graph runs (wall time), s.
 LOCKSTEP_TIMEOUT_S = 10.0
 #: The hardware node's /clock period in graph runs (sim time), s.
@@ -112,8 +115,10 @@ def _degrees(spec: Mapping[str, Any], stem: str) -> float:
     return 0.0
 
 
-def disturbance_parameters(scenario: Scenario) -> dict[str, Any] | None:
+def disturbance_parameters(scenario: Scenario, live: bool = False) -> dict[str, Any] | None:
     """The disturbance node's parameters for the scenario, or None when the base stands still.
+
+    ``live``: for a wall-clock run (a shorter look-ahead, ``LIVE_LOOKAHEAD_S``).
 
     Raises:
         GraphRunError: a mix of waveform kinds the node cannot generate at once.
@@ -133,7 +138,7 @@ def disturbance_parameters(scenario: Scenario) -> dict[str, Any] | None:
         'check_horizon_s': max(120.0, scenario.phases.total_s),
         # Faster than real time the node's sim-time timer skips ticks (PLATFORM.md): a long look-ahead keeps
         # the base motion ahead of the lock-stepped simulator, which would otherwise stall on it.
-        'lookahead_s': LOOKAHEAD_S,
+        'lookahead_s': LIVE_LOOKAHEAD_S if live else LOOKAHEAD_S,
     }
     if kinds == {'tone'}:
         params['waveform'] = 'tones'
@@ -339,14 +344,16 @@ class _Recorder:
 
 
 def _write_params(directory: Path, name: str, values: Mapping[str, Any]) -> Path:
+    """``directory/<name>.yaml``, keyed by the node's name (so it also serves in a container)."""
     from pantilt_tools.launch.node import parameters_yaml
 
     path = directory / f'{name}.yaml'
-    path.write_text(parameters_yaml(values), encoding='utf-8')
+    path.write_text(parameters_yaml(values, node=name), encoding='utf-8')
     return path
 
 
-def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = False) -> list[Any]:
+def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = False,
+                compose: bool = False) -> list[Any]:
     """The launch Nodes of the scenario, their parameter files written into ``directory``.
 
     Args:
@@ -354,8 +361,15 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
         directory: where the parameter files go.
         log: file the nodes' output is appended to.
         live: wall clock (no sim time, no lock-step) instead of the simulator owning time.
+        compose: the tracker and the controller in one process (``vision_control_container``).
     """
-    from pantilt_tools.launch.graph import controller_node, disturbance_node, hardware_node, tracker_node
+    from pantilt_tools.launch.graph import (
+        controller_node,
+        disturbance_node,
+        hardware_node,
+        tracker_node,
+        vision_control_container,
+    )
 
     output = f'file:{log}'
     sim = not live
@@ -385,7 +399,9 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
             output=output,
         ),
     ]
-    dist = disturbance_parameters(scenario)
+    if compose:
+        nodes[1:3] = [vision_control_container(nodes[1], nodes[2])]
+    dist = disturbance_parameters(scenario, live=live)
     if dist is not None:
         dn = disturbance_node(sim_time=sim, quiet=True)
         nodes.append(
@@ -448,6 +464,7 @@ def run_graph(
     bag_dir: str | Path | None = None,
     progress: TextIO | None = None,
     log_dir: str | Path | None = None,
+    compose: bool = False,
 ) -> RunResult:
     """Run ``scenario`` through the node graph in lock-step and score it.
 
@@ -458,12 +475,14 @@ def run_graph(
         progress: stream for progress lines (None: quiet).
         log_dir: keep the nodes' output in ``log_dir/nodes.log`` (default: a temporary file, shown on
             failure).
+        compose: the tracker and the controller in one process (docs/latency.md).
 
     Raises:
         GraphRunError: the graph failed (the message carries the tail of the nodes' log).
     """
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from pantilt_runtime.allocator import keep_large_buffers
+    from pantilt_runtime.executor import LowLatencyExecutor
     from rclpy.signals import SignalHandlerOptions
     from std_srvs.srv import SetBool
 
@@ -482,7 +501,7 @@ def run_graph(
         logs = Path(log_dir) if log_dir else tmp_path
         logs.mkdir(parents=True, exist_ok=True)
         log = logs / 'nodes.log'
-        nodes = graph_nodes(scenario, tmp_path, str(log))
+        nodes = graph_nodes(scenario, tmp_path, str(log), compose=compose)
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         recorder = None
@@ -494,9 +513,11 @@ def run_graph(
             with launch:
                 recorder = _Recorder(context, scenario.camera.image_sign)
                 node = recorder.node
-                executor = SingleThreadedExecutor(context=context)
+                keep_large_buffers()
+                executor = LowLatencyExecutor(context=context)   # the recorder shares the 2 cores
                 executor.add_node(node)
-                names = {'hardware', 'tracker', 'controller'} | ({'disturbance'} if len(nodes) > 3 else set())
+                moving = any(n.label == 'disturbance' for n in nodes)
+                names = {'hardware', 'tracker', 'controller'} | ({'disturbance'} if moving else set())
                 _wait_for_nodes(node, executor, names, launch, time.monotonic() + STARTUP_TIMEOUT_S)
                 enable = node.create_client(SetBool, '/controller/enable')
                 if not enable.wait_for_service(timeout_sec=STARTUP_TIMEOUT_S):

@@ -117,3 +117,26 @@ def controller_node(*, controller: str | None = None, extra_params: Sequence[str
     return Node('pantilt_control', 'controller', name='controller',
                 parameters=node_parameters('controller', extra_params, quiet=quiet),
                 ros_arguments=args, required=True)
+
+
+#: The node classes the vision/control container constructs, in order.
+VISION_CONTROL_CLASSES = ('pantilt_vision.tracker_node:TrackerNode',
+                          'pantilt_control.controller_node:ControllerNode')
+
+
+def vision_control_container(tracker: Node, controller: Node) -> Node:
+    """The tracker and the controller in one process (``pantilt_runtime container``), names kept.
+
+    One cross-process hop and one process fewer on the image → command path (docs/latency.md). Their
+    parameter files must be keyed by node name (``ros2_ws/config/*.yaml`` are), since every file reaches
+    both nodes; the ``-p`` arguments of both go to both (each node ignores the other's).
+    """
+    arguments = [a for cls in VISION_CONTROL_CLASSES for a in ('--node', cls)]
+    ros_arguments = list(tracker.ros_arguments)
+    pairs = list(zip(controller.ros_arguments[::2], controller.ros_arguments[1::2]))
+    for flag, value in pairs:
+        if value not in ros_arguments:
+            ros_arguments += [flag, value]
+    return Node('pantilt_runtime', 'container', name=None, arguments=arguments,
+                parameters=(*tracker.parameters, *controller.parameters), ros_arguments=ros_arguments,
+                required=True, output=tracker.output)

@@ -26,16 +26,17 @@ def _yaml_value(value: Any) -> Any:
     return value
 
 
-def parameters_yaml(parameters: Mapping[str, Any]) -> str:
-    """Render a parameter dict as a ROS 2 parameters file valid for any node name (``/**``).
+def parameters_yaml(parameters: Mapping[str, Any], node: str = '/**') -> str:
+    """Render a parameter dict as a ROS 2 parameters file for ``node`` (default ``/**``: any node name).
 
     Args:
         parameters: Parameter name → value (nested mappings become dotted names, as in ROS).
+        node: The node name the file is keyed by (a process holding several nodes needs their names).
 
     Returns:
         The YAML text.
     """
-    return yaml.safe_dump({'/**': {'ros__parameters': _yaml_value(dict(parameters))}}, sort_keys=False)
+    return yaml.safe_dump({node: {'ros__parameters': _yaml_value(dict(parameters))}}, sort_keys=False)
 
 
 @dataclass(frozen=True)

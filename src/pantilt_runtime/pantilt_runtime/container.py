@@ -1,0 +1,85 @@
+r"""``ros2 run pantilt_runtime container --node MODULE:CLASS ...``: several nodes in one process.
+
+The rclpy counterpart of an rclcpp component container: the nodes keep their names, parameters and topics
+(the messages between them still go through DDS, which delivers within the process without the shared-
+memory transport or a process wake-up), and all of them spin on one ``LowLatencyExecutor``. Putting the
+tracker and the controller together takes one cross-process hop and one process off the
+image → command path (``docs/latency.md``)::
+
+    ros2 run pantilt_runtime container \
+        --node pantilt_vision.tracker_node:TrackerNode \
+        --node pantilt_control.controller_node:ControllerNode \
+        --ros-args --params-file tracker.yaml --params-file controller.yaml
+
+Parameters files should key their parameters by node name (``tracker:``, ``controller:``): a ``/**`` file
+reaches every node of the process. ``-r __node:=`` would rename them all, so it is refused.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+from rclpy.utilities import remove_ros_args
+
+from pantilt_runtime.main import run_node
+
+__all__ = ['main', 'node_class']
+
+
+def node_class(spec: str) -> type[Node]:
+    """The Node subclass named ``module:Class``.
+
+    Raises:
+        ValueError: malformed spec, module or class not found, or not an rclpy Node.
+    """
+    module_name, sep, class_name = spec.partition(':')
+    if not sep or not module_name or not class_name:
+        raise ValueError(f'--node {spec!r}: MODULE:CLASS expected (pantilt_vision.tracker_node:TrackerNode)')
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f'--node {spec!r}: cannot import {module_name}: {exc}') from exc
+    cls = getattr(module, class_name, None)
+    if not (isinstance(cls, type) and issubclass(cls, Node)):
+        raise ValueError(f'--node {spec!r}: {module_name} has no rclpy Node class {class_name!r}')
+    return cls
+
+
+def parse(argv: Sequence[str]) -> list[type[Node]]:
+    """The node classes named on the command line (ROS arguments removed first).
+
+    Raises:
+        SystemExit: bad arguments (argparse's exit 2 with usage), or a node rename in the ROS arguments.
+    """
+    parser = argparse.ArgumentParser(
+        prog='container', description='Run several pantilt nodes in one process, on one low-latency '
+                                      'executor.')
+    parser.add_argument('--node', action='append', required=True, metavar='MODULE:CLASS',
+                        help='a node class to construct (repeat for each node, in construction order)')
+    ros_args = list(argv[argv.index('--ros-args'):]) if '--ros-args' in argv else []
+    if any(a.startswith('__node:=') or a.startswith('__name:=') for a in ros_args):
+        parser.error('a node rename (__node:=) would apply to every node of the process; remap topics '
+                     'instead')
+    args = parser.parse_args(remove_ros_args(list(argv))[1:])
+    try:
+        return [node_class(spec) for spec in args.node]
+    except ValueError as exc:
+        parser.error(str(exc))
+    raise AssertionError('unreachable')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Construct the ``--node`` classes in order and spin them together until shutdown."""
+    argv = list(sys.argv if args is None else ['container', *args])
+    classes = parse(argv)
+    return run_node(lambda: [cls() for cls in classes], argv, name='container',
+                    what='cannot start', config_errors=(ValueError, ParameterException))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
