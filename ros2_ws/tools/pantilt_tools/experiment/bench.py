@@ -200,6 +200,10 @@ def _rss_mb(pid: int) -> float:
     return math.nan
 
 
+#: Frames at the start of the live latency run that are not counted (1 s at 10 Hz).
+WARMUP_FRAMES = 10
+
+
 def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
 
@@ -209,7 +213,8 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
     controller's ``/control/processed`` ack for that image's stamp (published right after the effort
     command that answers it): both legs cross DDS once, so it stands for publication → publication. This
     process takes the image as raw bytes (the stamp read from them) on the low-latency executor, so that
-    measuring costs the two shared cores as little as it can.
+    measuring costs the two shared cores as little as it can. The first ``WARMUP_FRAMES`` after control is
+    enabled are left out (the first one took 60 ms: the law's first calls import and allocate).
     """
     import io
     import tempfile
@@ -284,11 +289,12 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
-    lat_ms = np.asarray(latencies) * 1e3
+    lat_ms = np.asarray(latencies[WARMUP_FRAMES:]) * 1e3
     return {
         'seconds': seconds,
         'composed': compose,
         'acks_matched': int(lat_ms.size),
+        'warmup_frames_left_out': WARMUP_FRAMES,
         'effort_commands': commands[0],
         'latency_ms': {
             'median': round(float(np.median(lat_ms)), 3) if lat_ms.size else None,
