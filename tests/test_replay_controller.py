@@ -22,8 +22,8 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from pantilt_runtime.executor import LowLatencyExecutor  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
@@ -103,7 +103,7 @@ def replay(rec: Recording, overrides: dict[str, str] | None = None) -> list[list
     peer.create_subscription(Float64MultiArray, '/pantilt/effort_command',
                              lambda m: commands.append(list(m.data)), RELIABLE)
     peer.create_subscription(Header, '/control/processed', acks.append, RELIABLE)
-    executor = SingleThreadedExecutor(context=context)
+    executor = LowLatencyExecutor(context=context)
     executor.add_node(controller)
     executor.add_node(peer)
 

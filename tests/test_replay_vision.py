@@ -27,8 +27,8 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 from geometry_msgs.msg import Vector3Stamped  # noqa: E402
+from pantilt_runtime.executor import LowLatencyExecutor  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
 
@@ -82,7 +82,7 @@ def replayed():
     peer.create_subscription(Vector3Stamped, '/vision/target_angles', on_angles,
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     player = BagPlayer(peer, BAG, clock_hz=100.0, topics=['/camera/image_raw', '/camera/camera_info'])
-    executor = SingleThreadedExecutor(context=context)
+    executor = LowLatencyExecutor(context=context)
     executor.add_node(tracker)
     executor.add_node(peer)
 

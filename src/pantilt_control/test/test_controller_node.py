@@ -14,7 +14,7 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.executors import SingleThreadedExecutor
+from pantilt_runtime.executor import LowLatencyExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -56,7 +56,7 @@ class Rig:
         self.ctx = context
         self.node = node
         self.peer = rclpy.create_node('test_rig', context=context)
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = LowLatencyExecutor(context=context)
         self.executor.add_node(node)
         self.executor.add_node(self.peer)
         p = self.peer

@@ -10,7 +10,7 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.executors import SingleThreadedExecutor
+from pantilt_runtime.executor import LowLatencyExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -40,7 +40,7 @@ def run_identification(context, output: str, **params) -> IdentifyNode:
     node = IdentifyNode(context=context, parameter_overrides=[
         Parameter(k, value=v) for k, v in {'output': output, 'duration_s': 40.0, **params}.items()])
     peer = rclpy.create_node('test_plant', context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = LowLatencyExecutor(context=context)
     executor.add_node(node)
     executor.add_node(peer)
     efforts: list[np.ndarray] = []

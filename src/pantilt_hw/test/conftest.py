@@ -2,14 +2,14 @@
 
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
+from pantilt_runtime.executor import LowLatencyExecutor
 
 
 @pytest.fixture
 def ros():
     """A fresh rclpy context and an executor; ``add(node)`` spins a node there and destroys it after."""
     rclpy.init()
-    executor = SingleThreadedExecutor()
+    executor = LowLatencyExecutor()
     nodes = []
 
     def add(node):

@@ -15,11 +15,12 @@ import yaml
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, Vector3Stamped
+from pantilt_runtime.executor import LowLatencyExecutor
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool
@@ -50,7 +51,7 @@ class Harness:
         self.peer.create_subscription(Vector3Stamped, '/vision/target_angles', self.angles.append, RELIABLE)
         self.peer.create_subscription(PointStamped, '/vision/centroid', self.centroids.append, RELIABLE)
         self.peer.create_subscription(DiagnosticArray, '/diagnostics', self.diagnostics.append, RELIABLE)
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = LowLatencyExecutor(context=context)
         self.executor.add_node(self.tracker)
         self.executor.add_node(self.peer)
         self.spin_until(lambda: self.image_pub.get_subscription_count() > 0
@@ -162,6 +163,17 @@ def test_malformed_images_are_dropped_and_counted(make_harness):
                 return True
         return False
     h.spin_until(reported)
+
+
+def test_bytes_that_are_no_image_are_dropped_and_counted(make_harness):
+    h = make_harness()
+    good = serialize_message(h.image(render_disc(300.0, 200.0, 12.0), sec=1))
+    for data in (good[:40], good[:-100], b'\x01\x00\x00\x00' + good[4:]):   # truncated; big-endian CDR
+        h.image_pub.publish(data)                                   # raw bytes onto the image topic
+    h.spin_until(lambda: h.tracker.invalid_images == 3)
+    assert 'sensor_msgs/Image' in h.tracker.last_invalid_reason
+    h.send(h.image(render_disc(300.0, 200.0, 12.0), sec=2))        # the stream goes on
+    assert [stamp_of(a) for a in h.angles] == [(2, 0)]
 
 
 def test_camera_info_intrinsics_take_over_from_the_parameters(make_harness):

@@ -18,8 +18,8 @@ import pytest
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from pantilt_runtime.executor import LowLatencyExecutor
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -68,7 +68,7 @@ class Harness:
     def __init__(self) -> None:
         self.context = Context()
         rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = LowLatencyExecutor(context=self.context)
         self.probe = Node('probe', context=self.context)
         self.executor.add_node(self.probe)
         self.node: DisturbanceNode | None = None
