@@ -126,8 +126,6 @@ def _resolve_model_file(name: str) -> Path:
     return path
 
 
-
-
 class ControllerNode(Node):
     """ROS façade over the ASC and the feedback AVC (see the module docstring)."""
 

@@ -79,8 +79,6 @@ BASE_WAIT_AT_ZERO_S = 1.0
 SPIN_PERIOD_S = 0.1
 
 
-
-
 #: Python's GIL switch interval in this process, s (CPython's default is 0.005). The simulation thread waits
 #: for lock-step acks that the executor thread receives: woken, it waits for the GIL until the executor
 #: thread blocks or this interval ends. 0.5 ms cut the image ack wait from 9.8 to 6.7 ms and the joint-state

@@ -67,7 +67,8 @@ class _Plan:
             self.clients.extend(node.clients)
             self.guards.extend(node.guards)
             self.waitables.extend(node.waitables)
-        # the executor's own guards last: their index is what tells a wake from a node's guard
+        # the executor's own guards last: an index below node_guards is a node's guard condition
+        self.node_guards = len(self.guards)
         self.guards.extend(g for g in (executor._guard, executor._sigint_gc) if g is not None)
         count = NumberOfEntities(len(self.subscriptions), len(self.guards), len(self.timers),
                                  len(self.clients), len(self.services))
@@ -216,9 +217,9 @@ class LowLatencyExecutor(Executor):
                     continue  # the request was cancelled
                 future._set_executor(self)
                 future.set_result(response)
-        n_node_guards = len(plan.guards) - 2
-        for i, gc in enumerate(plan.guards[:n_node_guards]):
-            if ws.is_ready('guard_condition', i) and self._plan is plan and gc.callback is not None:
+        for i, gc in enumerate(plan.guards[:plan.node_guards]):
+            # a trigger is consumed by the wait that saw it: called even when the plan went stale
+            if ws.is_ready('guard_condition', i) and gc.callback is not None:
                 self._call(plan, gc)
         for waitable in plan.waitables:
             if self._plan is plan and waitable.is_ready(ws):

@@ -82,8 +82,6 @@ _TRACKER_PARAMETERS: dict[str, tuple[Any, str, tuple[float, float, float] | None
 }
 
 
-
-
 class TrackerNode(Node):
     """The ``tracker`` node: a façade over :class:`pantilt_vision.centroid.CentroidTracker`."""
 
