@@ -1,6 +1,6 @@
 """The ``pantilt`` command: run experiments, the paper's tables, the benchmarks, identify the secondary path.
 
-pantilt experiment SCENARIO.yaml [--graph] [--json OUT] [--plot OUT.png] [--bag DIR]
+pantilt experiment SCENARIO.yaml [--graph [--compose]] [--json OUT] [--plot OUT.png] [--bag DIR]
 pantilt tables [--graph] [--preset default|paper] [--out DIR] [--workers N]
 pantilt bench [--out DIR] [--quick]
 pantilt identify ...            (pantilt_tools.identify)
@@ -36,6 +36,8 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument('--bag', type=Path, metavar='DIR', help='record the run as a rosbag2 (MCAP)')
     exp.add_argument('--seed', type=int, help='override the scenario seed')
     exp.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for --graph (default: the environment)')
+    exp.add_argument('--compose', action='store_true',
+                     help='with --graph: the tracker and the controller in one process (docs/latency.md)')
 
     tab = sub.add_parser(
         'tables',
@@ -82,11 +84,15 @@ def _experiment(args: argparse.Namespace) -> int:
     if args.bag is not None and args.bag.exists():
         print(f'pantilt experiment: --bag: {args.bag} exists: refusing to overwrite', file=sys.stderr)
         return 2
+    if args.compose and not args.graph:
+        print('pantilt experiment: --compose needs --graph (it places node processes)', file=sys.stderr)
+        return 2
     if args.graph:
         from pantilt_tools.experiment.graph import GraphRunError, run_graph
 
         try:
-            result = run_graph(scenario, domain_id=args.domain_id, bag_dir=args.bag, progress=sys.stderr)
+            result = run_graph(scenario, domain_id=args.domain_id, bag_dir=args.bag, progress=sys.stderr,
+                               compose=args.compose)
         except GraphRunError as exc:
             print(f'pantilt experiment: {exc}', file=sys.stderr)
             return 1

@@ -154,3 +154,10 @@ def test_cli_refuses_an_invalid_scenario_with_the_key(tmp_path: Path, capsys):
     path.write_text(yaml.safe_dump(short(camera={'rate_hz': -1})))
     assert cli.main(['experiment', str(path)]) == 2
     assert 'camera.rate_hz' in capsys.readouterr().err
+
+
+def test_cli_refuses_compose_without_graph(tmp_path: Path, capsys):
+    path = tmp_path / 's.yaml'
+    path.write_text(yaml.safe_dump(short()))
+    assert cli.main(['experiment', str(path), '--compose']) == 2
+    assert '--compose needs --graph' in capsys.readouterr().err
