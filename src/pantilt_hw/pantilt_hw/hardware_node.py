@@ -547,7 +547,7 @@ class HardwareNode(LifecycleNode):
             self.create_subscription(Float64MultiArray, '/pantilt/effort_command', self._on_command,
                                      reliable),
             self.create_subscription(MultiDOFJointTrajectory, '/stewart/base_motion', self._on_base_motion,
-                                     reliable),
+                                     reliable, raw=True),
             # deep: a burst of acks (each joint-state sample's) must not push an image's out of the queue
             self.create_subscription(Header, '/control/processed', self._on_processed,
                                      QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)),
@@ -583,29 +583,30 @@ class HardwareNode(LifecycleNode):
         if event is WatchdogEvent.RECOVERED:
             self.get_logger().info('watchdog: fresh commands, torque restored')
 
-    def _on_base_motion(self, msg: MultiDOFJointTrajectory) -> None:
+    def _on_base_motion(self, data: bytes) -> None:
+        """One serialised trajectory (raw: building 51 points of rclpy messages held the GIL for ms)."""
         if self.driver is None:
             return
-        t0 = _stamp_ns(msg.header.stamp) * 1e-9 - self._epoch_s()
         try:
+            (sec, nanosec), _, _, points = cdr.read_multi_dof_joint_trajectory(data)
+            t0 = (sec * 10**9 + nanosec) * 1e-9 - self._epoch_s()
             samples = []
-            for point in msg.points:
+            for point in points:
                 if not point.transforms:
                     raise ValueError('point without a transform')
-                q = point.transforms[0].rotation
-                yaw, pitch = yaw_pitch_from_quaternion(q.x, q.y, q.z, q.w)
-                rate = (point.velocities[0].angular.z, point.velocities[0].angular.y) if point.velocities \
+                qx, qy, qz, qw = point.transforms[0][3:7]
+                yaw, pitch = yaw_pitch_from_quaternion(qx, qy, qz, qw)
+                rate = (point.velocities[0][5], point.velocities[0][4]) if point.velocities else (0.0, 0.0)
+                accel = (point.accelerations[0][5], point.accelerations[0][4]) if point.accelerations \
                     else (0.0, 0.0)
-                accel = (point.accelerations[0].angular.z, point.accelerations[0].angular.y) \
-                    if point.accelerations else (0.0, 0.0)
-                t = t0 + point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+                t = t0 + point.time_from_start[0] + point.time_from_start[1] * 1e-9
                 samples.append((t, (yaw, pitch), rate, accel))
             if not samples:
                 raise ValueError('no points')
             with self._lock:
                 for sample in samples:
                     self.driver.base_motion.add(*sample)
-        except (ValueError, IndexError) as exc:
+        except (ValueError, IndexError, cdr.CdrError) as exc:
             self.counters.base_motion_dropped += 1
             self.get_logger().warning(f'base motion dropped: {exc}', throttle_duration_sec=1.0)
             return

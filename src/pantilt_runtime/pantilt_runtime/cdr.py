@@ -21,8 +21,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 __all__ = [
-    'CdrError', 'ImageView', 'bool_msg', 'clock', 'float64_multi_array', 'header', 'image', 'joint_state',
-    'read_image', 'read_stamp', 'vector3_stamped',
+    'CdrError',
+    'ImageView',
+    'TrajectoryPoint',
+    'bool_msg',
+    'clock',
+    'float64_multi_array',
+    'header',
+    'image',
+    'joint_state',
+    'read_image',
+    'read_multi_dof_joint_trajectory',
+    'read_stamp',
+    'vector3_stamped',
 ]
 
 _ENCAPSULATION = b'\x00\x01\x00\x00'
@@ -213,3 +224,47 @@ def read_image(data: bytes | memoryview) -> ImageView:
     (n,) = r.unpack('I', 4, 'data length')
     pixels = r._take(n, 1, 'data')
     return ImageView(sec, nanosec, frame_id, height, width, encoding, bool(big), step, pixels)
+
+
+@dataclass(frozen=True)
+class TrajectoryPoint:
+    """One ``trajectory_msgs/MultiDOFJointTrajectoryPoint``, its entries as tuples of floats.
+
+    ``transforms``: (tx, ty, tz, qx, qy, qz, qw) per joint; ``velocities`` and ``accelerations``:
+    (linear x, y, z, angular x, y, z) per joint; ``time_from_start``: (s, ns).
+    """
+
+    transforms: tuple[tuple[float, ...], ...]
+    velocities: tuple[tuple[float, ...], ...]
+    accelerations: tuple[tuple[float, ...], ...]
+    time_from_start: tuple[int, int]
+
+
+Trajectory = tuple[tuple[int, int], str, tuple[str, ...], tuple[TrajectoryPoint, ...]]
+
+
+def read_multi_dof_joint_trajectory(data: bytes | memoryview) -> Trajectory:
+    """A serialised ``trajectory_msgs/MultiDOFJointTrajectory``: (stamp (s, ns), frame_id, names, points).
+
+    Raises:
+        CdrError: not little-endian CDR, or truncated anywhere (the message names the field).
+    """
+    r = _Reader(data, 'trajectory_msgs/MultiDOFJointTrajectory')
+    stamp = r.unpack('iI', 8, 'header.stamp')
+    frame_id = r.string('header.frame_id')
+    (n_names,) = r.unpack('I', 4, 'joint_names length')
+    names = tuple(r.string(f'joint_names[{i}]') for i in range(n_names))
+    (n_points,) = r.unpack('I', 4, 'points length')
+    points = []
+    for k in range(n_points):
+        entries = []
+        for field, width in (('transforms', 7), ('velocities', 6), ('accelerations', 6)):
+            (n,) = r.unpack('I', 4, f'points[{k}].{field} length')
+            if n:
+                flat = struct.unpack(f'<{n * width}d', r._take(8 * n * width, 8, f'points[{k}].{field}'))
+                entries.append(tuple(flat[i * width:(i + 1) * width] for i in range(n)))
+            else:
+                entries.append(())
+        sec, nanosec = r.unpack('iI', 8, f'points[{k}].time_from_start')
+        points.append(TrajectoryPoint(entries[0], entries[1], entries[2], (sec, nanosec)))
+    return (stamp[0], stamp[1]), frame_id, names, tuple(points)

@@ -82,3 +82,33 @@ def test_read_image_refuses_malformed_bytes() -> None:
         cdr.read_image(good[:10])
     with pytest.raises(cdr.CdrError, match='12 needed'):
         cdr.read_stamp(b'\x00\x01\x00\x00')
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS[:4])
+@pytest.mark.parametrize('names', [[], ['base'], ['a', 'bcd']])
+def test_read_multi_dof_joint_trajectory(frame_id: str, names: list[str]) -> None:
+    from geometry_msgs.msg import Quaternion, Transform, Twist, Vector3
+    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = 9, 10, frame_id
+    msg.joint_names = names
+    for k in range(3):
+        point = MultiDOFJointTrajectoryPoint()
+        point.transforms = [Transform(translation=Vector3(x=0.1 * k, y=0.2, z=0.3),
+                                      rotation=Quaternion(x=0.0, y=0.1, z=0.2, w=0.97))] * (k % 2 + 1)
+        point.velocities = [Twist(linear=Vector3(x=1.0), angular=Vector3(y=2.0, z=3.0 + k))] if k else []
+        point.accelerations = [Twist(angular=Vector3(z=-1.0))] * k
+        point.time_from_start.sec, point.time_from_start.nanosec = k, 10_000_000 * k
+        msg.points.append(point)
+    data = serialize_message(msg)
+    stamp, frame, joint_names, points = cdr.read_multi_dof_joint_trajectory(data)
+    assert stamp == (9, 10) and frame == frame_id and list(joint_names) == names and len(points) == 3
+    for k, p in enumerate(points):
+        assert len(p.transforms) == k % 2 + 1
+        assert p.transforms[0] == pytest.approx((0.1 * k, 0.2, 0.3, 0.0, 0.1, 0.2, 0.97))
+        assert p.velocities == (((1.0, 0.0, 0.0, 0.0, 2.0, 3.0 + k),) if k else ())
+        assert p.accelerations == ((0.0, 0.0, 0.0, 0.0, 0.0, -1.0),) * k
+        assert p.time_from_start == (k, 10_000_000 * k)
+    with pytest.raises(cdr.CdrError, match='truncated at points'):
+        cdr.read_multi_dof_joint_trajectory(data[:-12])
