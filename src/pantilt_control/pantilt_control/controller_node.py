@@ -164,8 +164,10 @@ class ControllerNode(Node):
             for name in ESTIMATE_TOPICS
         }
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QoSProfile(depth=10))
-        self.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, qos)
+        # found before angles: the tracker publishes them in this order, and an executor serves the ready
+        # subscriptions of one wait in creation order, so a frame's flag is in before its angles
         self.create_subscription(Bool, '/vision/target_found', self._on_found, qos)
+        self.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, qos)
         self.create_subscription(JointState, '/pantilt/joint_states', self._on_joint_states, qos)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.add_on_set_parameters_callback(self._validate_parameters)

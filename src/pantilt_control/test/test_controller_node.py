@@ -400,3 +400,19 @@ def test_controller_set_to_false_switches_off_and_true_is_refused(make_rig) -> N
     assert np.array_equal(rig.step(0.1), np.zeros(2))
     assert rig.set(controller='asc')[0].successful
     assert rig.node.law is not None
+
+
+def test_a_frames_found_flag_counts_even_when_its_angles_arrive_in_the_same_wait(make_rig) -> None:
+    # a tracker that keeps finite angles while it says "lost": the flag, published first, must win
+    rig = make_rig(controller='asc')
+    rig.step(0.1)
+    rig.step(0.2)
+    lost = rig.node.counts['lost_frames']
+    msg = Vector3Stamped()
+    msg.header.stamp = _stamp(0.3)
+    msg.vector.x, msg.vector.y = 0.01, -0.01
+    n = len(rig.acks)
+    rig.found.publish(Bool(data=False))       # both queued before the executor looks
+    rig.angles.publish(msg)
+    rig.wait(lambda: len(rig.acks) > n, 'ack of frame 0.3')
+    assert rig.node.counts['lost_frames'] == lost + 1
