@@ -11,7 +11,9 @@ import time
 import pytest
 import rclpy
 from pantilt_runtime.container import node_class, parse
+from pantilt_runtime.executor import LowLatencyExecutor
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
 NODES = ['--node', 'pantilt_vision.tracker_node:TrackerNode', '--node',
          'pantilt_control.controller_node:ControllerNode']
@@ -51,6 +53,15 @@ def test_container_runs_both_nodes_and_stops_cleanly() -> None:
             assert time.monotonic() < deadline, f'nodes seen: {sorted(names)}'
             time.sleep(0.2)                  # discovery runs in DDS threads: nothing to spin
             names = set(node.get_node_names())
+        # spinning: the controller answers its service (the nodes are built, the executor runs)
+        client = node.create_client(SetBool, '/controller/enable')
+        assert client.wait_for_service(timeout_sec=20.0)
+        future = client.call_async(SetBool.Request(data=True))
+        executor = LowLatencyExecutor(context=context)
+        executor.add_node(node)
+        executor.spin_until_future_complete(future, timeout_sec=20.0)
+        assert future.done() and future.result().success
+        executor.shutdown()
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=20) == 0
     finally:

@@ -76,7 +76,11 @@ def parse(argv: Sequence[str]) -> list[type[Node]]:
 def main(args: list[str] | None = None) -> int:
     """Construct the ``--node`` classes in order and spin them together until shutdown."""
     argv = list(sys.argv if args is None else ['container', *args])
-    classes = parse(argv)
+    try:
+        classes = parse(argv)          # imports the nodes' modules: seconds on a loaded machine
+    except KeyboardInterrupt:
+        return 0                       # Ctrl-C while importing: a clean stop, as during construction
+
     return run_node(lambda: [cls() for cls in classes], argv, name='container',
                     what='cannot start', config_errors=(ValueError, ParameterException))
 

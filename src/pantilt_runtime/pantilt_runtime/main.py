@@ -28,7 +28,8 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         config_errors: exceptions meaning "refused at start": logged as ``{what}: {reason}``, exit 1.
         what: how the refusal is worded in the log.
 
-    A signal during construction or spin is a clean stop (exit 0). A second Ctrl-C during the teardown
+    A signal during construction or spin is a clean stop (exit 0), also when the construction fails
+    because the signal shut the context down under it. A second Ctrl-C during the teardown
     (a terminal and a launcher both signalling) is ignored, so it cannot break the teardown.
     """
     keep_large_buffers()
@@ -43,11 +44,16 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         for node in nodes:
             executor.add_node(node)
         executor.spin()
-    except config_errors as exc:
-        rclpy.logging.get_logger(name).error(f'{what}: {exc}')
-        code = 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except config_errors as exc:
+        if rclpy.ok():
+            rclpy.logging.get_logger(name).error(f'{what}: {exc}')
+            code = 1
+        # else: the context went down under the construction (a signal), whatever it raised: a clean stop
+    except Exception:
+        if rclpy.ok():
+            raise
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if executor is not None:
