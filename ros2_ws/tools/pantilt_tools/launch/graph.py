@@ -132,11 +132,9 @@ def vision_control_container(tracker: Node, controller: Node) -> Node:
     both nodes; the ``-p`` arguments of both go to both (each node ignores the other's).
     """
     arguments = [a for cls in VISION_CONTROL_CLASSES for a in ('--node', cls)]
-    ros_arguments = list(tracker.ros_arguments)
-    pairs = list(zip(controller.ros_arguments[::2], controller.ros_arguments[1::2]))
-    for flag, value in pairs:
-        if value not in ros_arguments:
-            ros_arguments += [flag, value]
+    pairs = list(zip(tracker.ros_arguments[::2], tracker.ros_arguments[1::2]))
+    pairs += [p for p in zip(controller.ros_arguments[::2], controller.ros_arguments[1::2]) if p not in pairs]
+    ros_arguments = [a for pair in pairs for a in pair]
     return Node('pantilt_runtime', 'container', name=None, arguments=arguments,
                 parameters=(*tracker.parameters, *controller.parameters), ros_arguments=ros_arguments,
                 required=True, output=tracker.output)
