@@ -45,7 +45,7 @@ from pantilt_control.fxlms import AVC_PRESETS, AvcParameters, FeedbackAvc
 from pantilt_control.inner_loop import InnerLoopParameters
 from pantilt_control.safety import InputCheck, JointStateBuffer, classify_angles, is_stale
 from pantilt_control.sysid import SysIdError, load_secondary_path
-from pantilt_runtime import cdr
+from pantilt_runtime import cdr, trace
 
 CONTROLLERS = ('asc', 'avc', 'off')
 JOINT_NAMES = ('pan', 'tilt')
@@ -136,6 +136,7 @@ class ControllerNode(Node):
             ControllerConfigError: invalid parameters at start (the reason is the message).
         """
         super().__init__('controller', **kwargs)
+        self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
         self._declare_parameters()
         values = self._current_values()
         self._law_kind, self._law, self._model_path = self._build(values)   # may raise
@@ -342,6 +343,9 @@ class ControllerNode(Node):
         self._found_flag = bool(msg.data)
 
     def _on_angles(self, msg: Vector3Stamped) -> None:
+        if self._trace is not None:
+            stamp = msg.header.stamp
+            self._trace.mark('angles_received', stamp.sec * 1_000_000_000 + stamp.nanosec)
         self._counts['images'] += 1
         t_img = self._stamp(msg.header)
         check = classify_angles(msg.vector.x, msg.vector.y)
@@ -460,6 +464,8 @@ class ControllerNode(Node):
         self._torque = np.asarray(torque, dtype=float)
         # as bytes: no rclpy message built on the input → command path (docs/latency.md)
         self._pub_effort.publish(cdr.float64_multi_array(self._torque.tolist()))
+        if self._trace is not None and frame_id == 'image':
+            self._trace.mark('command_published', header.stamp.sec * 1_000_000_000 + header.stamp.nanosec)
         self._pub_processed.publish(cdr.header(header.stamp.sec, header.stamp.nanosec, frame_id))
 
     def diagnostics(self) -> DiagnosticStatus:

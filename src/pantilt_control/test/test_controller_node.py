@@ -167,6 +167,21 @@ def test_lock_step_ack_follows_the_command(make_rig) -> None:
     assert order.count('effort') == order.count('ack:image') + order.count('ack:joint_states') == 11
 
 
+def test_trace_marks_a_frames_angles_and_its_command_when_tracing_is_on(make_rig, monkeypatch,
+                                                                         tmp_path) -> None:
+    from pantilt_runtime import trace
+
+    monkeypatch.setenv(trace.ENV, str(tmp_path))
+    rig = make_rig(controller='asc')
+    before = time.monotonic_ns()
+    rig.step(0.1)
+    rig.node._trace.close()
+    marks = trace.read_traces(tmp_path)
+    key = 100_000_000                                # the frame's stamp, 0.1 s
+    assert set(marks) == {'angles_received', 'command_published'}   # joint-state commands are not marked
+    assert before < marks['angles_received'][key] <= marks['command_published'][key] < time.monotonic_ns()
+
+
 def test_asc_runs_on_vision_and_holds_its_torque_on_joint_states(make_rig) -> None:
     rig = make_rig(controller='asc')
     for k in range(1, 6):

@@ -71,7 +71,7 @@ from pantilt_hw.drivers.sim import GROUND_TRUTH_NAMES, BaseCoverage, SimDriver, 
 from pantilt_hw.plant import RigParameters
 from pantilt_hw.safety import JOINT_NAMES, SafetyLayer, SafetyLimits, WatchdogEvent
 from pantilt_hw.scene import CameraParameters
-from pantilt_runtime import cdr
+from pantilt_runtime import cdr, trace
 
 #: Longest lock-step wait for the base motion at sim time 0 (wall), s: see ``HardwareNode._wait_base``.
 BASE_WAIT_AT_ZERO_S = 1.0
@@ -353,6 +353,7 @@ class HardwareNode(LifecycleNode):
     def __init__(self, **kwargs: Any) -> None:
         """Declare the parameters; nothing is opened before *configure*."""
         super().__init__('hardware', **kwargs)
+        self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
         for name, default, description, bounds, read_only in _PARAMETERS:
             descriptor = ParameterDescriptor(description=description, read_only=read_only)
             if bounds is not None:
@@ -712,8 +713,13 @@ class HardwareNode(LifecycleNode):
                 stamp = _stamp(epoch + exposure)
                 self._camera_info.header.stamp = stamp
                 # as bytes: rclpy would copy the pixels into a message and again into CDR (docs/latency.md)
-                self.pub_image.publish(cdr.image(stamp.sec, stamp.nanosec, cfg.frame_id, height, width,
-                                                 'mono8', False, width, data))
+                image = cdr.image(stamp.sec, stamp.nanosec, cfg.frame_id, height, width, 'mono8', False,
+                                  width, data)
+                if self._trace is not None:
+                    self._trace.mark('image_publish', _stamp_ns(stamp))
+                self.pub_image.publish(image)
+                if self._trace is not None:
+                    self._trace.mark('image_published', _stamp_ns(stamp))
                 self.pub_camera_info.publish(self._camera_info)
                 self.counters.images += 1
                 if lockstep:

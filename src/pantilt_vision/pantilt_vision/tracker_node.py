@@ -46,7 +46,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool, Header
 
-from pantilt_runtime import cdr
+from pantilt_runtime import cdr, trace
 from pantilt_vision.centroid import (
     CentroidMode,
     CentroidTracker,
@@ -95,6 +95,7 @@ class TrackerNode(Node):
             ValueError: a parameter out of its range or inconsistent with another (the message says which).
         """
         super().__init__('tracker', **kwargs)
+        self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
         self._declare_parameters()
         self.tracker = CentroidTracker(self._tracker_parameters({}))
         self._fallback = self._fallback_intrinsics({})
@@ -237,6 +238,7 @@ class TrackerNode(Node):
     def _on_image(self, data: bytes) -> None:
         """One serialised ``sensor_msgs/Image`` (a raw subscription: no rclpy message is built)."""
         received = time.perf_counter()
+        received_ns = time.monotonic_ns() if self._trace is not None else 0
         try:
             msg = cdr.read_image(data)
             gray = image_view(msg.data, msg.height, msg.width, msg.encoding, msg.step,
@@ -254,6 +256,10 @@ class TrackerNode(Node):
         yaw, pitch = (m.yaw, m.pitch) if m.found else (math.nan, math.nan)
         self.angles_pub.publish(cdr.vector3_stamped(msg.sec, msg.nanosec, msg.frame_id, yaw, pitch, 0.0))
         done = time.perf_counter()
+        if self._trace is not None:
+            key = msg.sec * 1_000_000_000 + msg.nanosec
+            self._trace.mark('image_received', key, received_ns)
+            self._trace.mark('angles_published', key)
         published = self.get_clock().now()
         header = Header(frame_id=msg.frame_id)
         header.stamp.sec, header.stamp.nanosec = msg.sec, msg.nanosec

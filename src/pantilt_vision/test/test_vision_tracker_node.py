@@ -131,6 +131,19 @@ def test_outputs_carry_the_image_stamp_and_follow_found_lost_found(make_harness)
     assert h.tracker.frames == 3 and h.tracker.found_frames == 2
 
 
+def test_trace_marks_each_image_when_tracing_is_on(make_harness, monkeypatch, tmp_path):
+    from pantilt_runtime import trace
+
+    monkeypatch.setenv(trace.ENV, str(tmp_path))
+    h = make_harness()
+    before = time.monotonic_ns()
+    h.send(h.image(render_disc(400.0, 180.0, 15.0), sec=7, nanosec=5))
+    h.tracker._trace.close()
+    marks = trace.read_traces(tmp_path)
+    key = 7 * 1_000_000_000 + 5
+    assert before < marks['image_received'][key] <= marks['angles_published'][key] < time.monotonic_ns()
+
+
 @pytest.mark.parametrize('encoding', ['bgr8', 'rgb8', 'mono16'])
 def test_colour_and_16_bit_images_with_padded_rows(make_harness, encoding):
     h = make_harness()

@@ -204,20 +204,25 @@ def _rss_mb(pid: int) -> float:
 WARMUP_FRAMES = 10
 
 
-def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
+def bench_live(seconds: float, compose: bool = False, round_trip: bool = True) -> dict[str, Any]:
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
 
     ``compose``: the tracker and the controller in one process (the vision/control container).
 
-    The latency is taken per image as the time from the image's arrival here to the arrival here of the
-    controller's ``/control/processed`` ack for that image's stamp (published right after the effort
-    command that answers it): both legs cross DDS once, so it stands for publication → publication. This
-    process takes the image as raw bytes (the stamp read from them) on the low-latency executor, so that
-    measuring costs the two shared cores as little as it can. The first ``WARMUP_FRAMES`` after control is
-    enabled are left out (the first one took 60 ms: the law's first calls import and allocate).
+    ``latency_ms`` is the bar's figure: per image, from the hardware node's call to publish it to the
+    return of the controller's publish of the effort command that answers it, both read on the host's
+    monotonic clock by the nodes themselves (``pantilt_runtime.trace``, on for this run only), with the
+    stages between them in ``stages_ms``. ``round_trip_ms`` is what this process sees: from the image's
+    arrival here to the arrival here of the controller's ``/control/processed`` ack for that stamp
+    (published right after the command), which adds the ack's hop back and takes off part of the image's
+    hop. This process takes the image as raw bytes (the stamp read from them) on the low-latency executor,
+    so that measuring costs the two shared cores as little as it can. Only images published after control
+    is enabled count, and of them the first ``WARMUP_FRAMES`` are left out (the first one took 60 ms: the
+    law's first calls import and allocate).
     """
     import io
     import tempfile
+    from dataclasses import replace
 
     import rclpy
     from pantilt_runtime.allocator import keep_large_buffers
@@ -228,7 +233,7 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
     from std_msgs.msg import Float64MultiArray, Header
     from std_srvs.srv import SetBool
 
-    from pantilt_runtime import cdr
+    from pantilt_runtime import cdr, trace
     from pantilt_tools.experiment.cases import case_scenario, paper_cases
     from pantilt_tools.experiment.graph import graph_nodes
     from pantilt_tools.launch import Launch, free_domain_id
@@ -236,19 +241,26 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
     case = next(c for c in paper_cases() if c.slug == 'both-0.6')
     scenario = case_scenario(case, 'asc')
     with tempfile.TemporaryDirectory() as tmp:
-        live = graph_nodes(scenario, Path(tmp), str(Path(tmp) / 'nodes.log'), live=True, compose=compose)
+        trace_dir = Path(tmp) / 'trace'
+        live = [replace(n, env={**(n.env or {}), trace.ENV: str(trace_dir)})
+                for n in graph_nodes(scenario, Path(tmp), str(Path(tmp) / 'nodes.log'), live=True,
+                                     compose=compose)]
         domain = free_domain_id()
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
         image_rx: dict[int, float] = {}
         latencies: list[float] = []
         commands = [0]
+        enabled_at = [math.inf]   # perf_counter s
+        enabled_ns = [0]          # monotonic ns, the nodes' trace clock
         try:
             with Launch(live, domain_id=domain, handle_signals=False, stdout=io.StringIO()) as launch:
                 node = rclpy.create_node('bench_latency', context=context)
 
                 def on_image(data: bytes) -> None:
                     arrived = time.perf_counter()
+                    if arrived < enabled_at[0]:
+                        return
                     sec, nanosec = cdr.read_stamp(data)
                     image_rx[sec * 10**9 + nanosec] = arrived
 
@@ -260,8 +272,9 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
                 def on_command(msg: Float64MultiArray) -> None:
                     commands[0] += 1
 
-                node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data,
-                                         raw=True)
+                if round_trip:
+                    node.create_subscription(Image, '/camera/image_raw', on_image, qos_profile_sensor_data,
+                                             raw=True)
                 node.create_subscription(
                     Header,
                     '/control/processed',
@@ -279,6 +292,7 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
                 if enable.wait_for_service(timeout_sec=20.0):
                     future = enable.call_async(SetBool.Request(data=True))
                     executor.spin_until_future_complete(future, timeout_sec=10.0)
+                enabled_at[0], enabled_ns[0] = time.perf_counter(), time.monotonic_ns()
                 end = time.monotonic() + seconds
                 rss: dict[str, float] = {}
                 while time.monotonic() < end and launch.wait(0) is None:
@@ -289,19 +303,63 @@ def bench_live(seconds: float, compose: bool = False) -> dict[str, Any]:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
-    lat_ms = np.asarray(latencies[WARMUP_FRAMES:]) * 1e3
+        # the nodes have stopped (the launch is left), so their traces are written
+        traced = trace_stages(trace.read_traces(trace_dir), enabled_ns[0], WARMUP_FRAMES)
+    round_trip = _median_p99(np.asarray(latencies[WARMUP_FRAMES:]) * 1e3)
     return {
         'seconds': seconds,
         'composed': compose,
-        'acks_matched': int(lat_ms.size),
+        'frames': traced['frames'],
+        'acks_matched': round_trip['n'],
         'warmup_frames_left_out': WARMUP_FRAMES,
         'effort_commands': commands[0],
-        'latency_ms': {
-            'median': round(float(np.median(lat_ms)), 3) if lat_ms.size else None,
-            'p99': round(float(np.percentile(lat_ms, 99)), 3) if lat_ms.size else None,
-        },
+        'latency_ms': traced['latency_ms'],
+        'stages_ms': traced['stages_ms'],
+        'round_trip_ms': round_trip,
         'rss_mb': rss,
     }
+
+
+#: The trace events on the image → command path, in order (``pantilt_runtime.trace`` marks).
+TRACE_PATH = ('image_publish', 'image_received', 'angles_published', 'angles_received', 'command_published')
+#: What each step between two consecutive events is.
+TRACE_STAGES = {
+    'image_received': 'image hop (publish call → tracker callback)',
+    'angles_published': 'tracker (centroid, found and angles published)',
+    'angles_received': 'angles hop (→ controller callback)',
+    'command_published': 'controller (law update, command published)',
+}
+
+
+def _median_p99(values_ms: np.ndarray) -> dict[str, Any]:
+    if not values_ms.size:
+        return {'median': None, 'p99': None, 'n': 0}
+    return {'median': round(float(np.median(values_ms)), 3),
+            'p99': round(float(np.percentile(values_ms, 99)), 3), 'n': int(values_ms.size)}
+
+
+def trace_stages(traces: dict[str, dict[int, int]], after_ns: int, warmup: int) -> dict[str, Any]:
+    """Image publication → command publication per image from the nodes' trace marks (ns).
+
+    Args:
+        traces: ``{event: {image stamp ns: monotonic ns}}`` (``pantilt_runtime.trace.read_traces``).
+        after_ns: only images whose publication started after this monotonic time (ns) count.
+        warmup: of those, the first ``warmup`` (in publication order) are left out.
+
+    Returns:
+        ``frames`` (images counted: every event of the path marked), ``latency_ms`` (median, p99, n of
+        ``command_published − image_publish``) and ``stages_ms`` (the same per step of ``TRACE_PATH``).
+    """
+    published = traces.get(TRACE_PATH[0], {})
+    keys = sorted((t, k) for k, t in published.items() if t > after_ns)
+    keys = [k for _, k in keys][warmup:]
+    complete = [k for k in keys if all(k in traces.get(e, {}) for e in TRACE_PATH)]
+    times = np.array([[traces[e][k] for e in TRACE_PATH] for k in complete], dtype=np.int64).reshape(
+        len(complete), len(TRACE_PATH))
+    total = (times[:, -1] - times[:, 0]) * 1e-6
+    stages = {TRACE_STAGES[e]: _median_p99((times[:, i + 1] - times[:, i]) * 1e-6)
+              for i, e in enumerate(TRACE_PATH[1:])}
+    return {'frames': len(complete), 'latency_ms': _median_p99(total), 'stages_ms': stages}
 
 
 def _section(name: str, fn: Callable[[], dict[str, Any]], results: dict[str, Any]) -> None:
@@ -375,8 +433,17 @@ def markdown(results: dict[str, Any]) -> str:
         if live.get('latency_ms', {}).get('median') is not None:
             lat = live['latency_ms']
             row(
-                f'live graph: image publication → effort command, {layout}',
-                f'median {lat["median"]:.2f} ms, p99 {lat["p99"]:.2f} ms ({live["acks_matched"]} frames)',
+                f'live graph: image publication → effort command publication, {layout}',
+                f'median {lat["median"]:.2f} ms, p99 {lat["p99"]:.2f} ms ({lat["n"]} frames)',
+            )
+            for stage, d in live.get('stages_ms', {}).items():
+                if d.get('median') is not None:
+                    row(f'… of which {stage}', f'median {d["median"]:.2f} ms, p99 {d["p99"]:.2f} ms')
+        rt = live.get('round_trip_ms', {})
+        if rt.get('median') is not None:
+            row(
+                f'live graph: image arrival → ack arrival in the measuring process, {layout}',
+                f'median {rt["median"]:.2f} ms, p99 {rt["p99"]:.2f} ms ({rt["n"]} frames)',
             )
         for label, mb in live.get('rss_mb', {}).items():
             row(f'memory (RSS), {layout}: {label}', f'{mb:.0f} MB')
