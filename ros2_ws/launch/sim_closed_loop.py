@@ -30,6 +30,8 @@ from pantilt_tools.launch.graph import (
 )
 
 MONITOR_PERIOD_S = 1.0
+#: SCHED_FIFO priority of the node processes unless --thread-priority says otherwise (docs/latency.md).
+DEFAULT_THREAD_PRIORITY = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -52,6 +54,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='lock-step simulation (implies --sim-time): the simulator waits for each command')
     group.add_argument('--duration', type=float, default=0.0, metavar='S',
                        help='stop after S s of wall time (default 0: run until Ctrl-C)')
+    group.add_argument('--thread-priority', type=int, default=DEFAULT_THREAD_PRIORITY, metavar='N',
+                       help='SCHED_FIFO priority of every node process, 1-99, or 0 for the default scheduler '
+                            f'(default {DEFAULT_THREAD_PRIORITY}; a node that may not use it warns and runs on)')
     group.add_argument('--monitor', action='store_true',
                        help='print once a second the rates of images, angles, commands and the latest values')
 
@@ -59,16 +64,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def build_nodes(args: argparse.Namespace) -> list[Node]:
     """The four nodes of the loop, each required (the loop ends when one dies)."""
     sim_time = args.sim_time or args.lockstep
+    priority = args.thread_priority
     nodes = [
-        hardware_node(extra_params=args.hardware_params, sim_time=sim_time, lockstep=args.lockstep),
-        tracker_node(extra_params=args.tracker_params, sim_time=sim_time),
+        hardware_node(extra_params=args.hardware_params, sim_time=sim_time, lockstep=args.lockstep,
+                      thread_priority=priority),
+        tracker_node(extra_params=args.tracker_params, sim_time=sim_time, thread_priority=priority),
         controller_node(controller=args.controller, sim_time=sim_time,
                         extra_params=[resolve_preset(p, 'controller') for p in args.controller_preset]
-                        + list(args.controller_params)),
+                        + list(args.controller_params), thread_priority=priority),
     ]
     if not args.no_disturbance:
         extra = [resolve_preset(p, 'disturbance') for p in args.preset] + list(args.disturbance_params)
-        nodes.append(disturbance_node(extra_params=extra, sim_time=sim_time))
+        nodes.append(disturbance_node(extra_params=extra, sim_time=sim_time, thread_priority=priority))
     return nodes
 
 

@@ -1,6 +1,7 @@
 """The ``pantilt`` command: run experiments, the paper's tables, the benchmarks, identify the secondary path.
 
-pantilt experiment SCENARIO.yaml [--graph [--compose]] [--json OUT] [--plot OUT.png] [--bag DIR]
+pantilt experiment SCENARIO.yaml [--graph [--compose] [--thread-priority N]] [--json OUT] [--plot OUT.png]
+                   [--bag DIR]
 pantilt tables [--graph] [--preset default|paper] [--out DIR] [--workers N]
 pantilt bench [--out DIR] [--quick]
 pantilt identify ...            (pantilt_tools.identify)
@@ -38,6 +39,9 @@ def _parser() -> argparse.ArgumentParser:
     exp.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for --graph (default: the environment)')
     exp.add_argument('--compose', action='store_true',
                      help='with --graph: the tracker and the controller in one process (docs/latency.md)')
+    exp.add_argument('--thread-priority', type=int, metavar='N',
+                     help='with --graph: SCHED_FIFO priority of the node processes, 1-99, or 0 for the default '
+                          'scheduler (default 50; a node that may not use it warns and runs on)')
 
     tab = sub.add_parser(
         'tables',
@@ -87,12 +91,21 @@ def _experiment(args: argparse.Namespace) -> int:
     if args.compose and not args.graph:
         print('pantilt experiment: --compose needs --graph (it places node processes)', file=sys.stderr)
         return 2
+    if args.thread_priority is not None and not args.graph:
+        print('pantilt experiment: --thread-priority needs --graph (it schedules node processes)',
+              file=sys.stderr)
+        return 2
+    if args.thread_priority is not None and not 0 <= args.thread_priority <= 99:
+        print(f'pantilt experiment: --thread-priority: 0..99 expected, got {args.thread_priority}',
+              file=sys.stderr)
+        return 2
     if args.graph:
-        from pantilt_tools.experiment.graph import GraphRunError, run_graph
+        from pantilt_tools.experiment.graph import GRAPH_THREAD_PRIORITY, GraphRunError, run_graph
 
+        priority = GRAPH_THREAD_PRIORITY if args.thread_priority is None else args.thread_priority
         try:
             result = run_graph(scenario, domain_id=args.domain_id, bag_dir=args.bag, progress=sys.stderr,
-                               compose=args.compose)
+                               compose=args.compose, thread_priority=priority)
         except GraphRunError as exc:
             print(f'pantilt experiment: {exc}', file=sys.stderr)
             return 1

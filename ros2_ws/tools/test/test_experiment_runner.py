@@ -161,3 +161,15 @@ def test_cli_refuses_compose_without_graph(tmp_path: Path, capsys):
     path.write_text(yaml.safe_dump(short()))
     assert cli.main(['experiment', str(path), '--compose']) == 2
     assert '--compose needs --graph' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('argv, reason', [
+    (['--thread-priority', '50'], '--thread-priority needs --graph'),
+    (['--graph', '--thread-priority', '100'], '--thread-priority: 0..99 expected, got 100'),
+    (['--graph', '--thread-priority', '-1'], '--thread-priority: 0..99 expected, got -1'),
+])
+def test_cli_refuses_a_thread_priority_it_cannot_use(tmp_path: Path, capsys, argv, reason):
+    path = tmp_path / 's.yaml'
+    path.write_text(yaml.safe_dump(short()))
+    assert cli.main(['experiment', str(path), *argv]) == 2
+    assert reason in capsys.readouterr().err

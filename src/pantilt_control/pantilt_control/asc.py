@@ -718,6 +718,7 @@ class AdaptiveSlidingController:
             FrequencyEstimator(p.frequency_parameters(), channels=N_AXES) if self._adaptive else None
         )
         self._path: SlidingPath | None = None
+        self._rotation: tuple[tuple[Any, ...], tuple[np.ndarray, float, np.ndarray, np.ndarray]] | None = None
         self._modulator = DacModulator(p.dac_bits, p.dac_full_scale) if p.dac_bits > 0 else None
         self._relock_params = p.replace(sliding_lambda=p.relock_lambda, eta=p.relock_eta)
         self.reset()
@@ -812,7 +813,7 @@ class AdaptiveSlidingController:
         if self._adaptive is not None:
             self._adaptive.advance(t)
         x_d, x_d_rate, x_d_accel = self._reference
-        if not found or not np.all(np.isfinite(error)):
+        if not found or not np.isfinite(error).all():
             # Lost target: zero torque, frozen adaptation, restart the finite difference on re-lock.
             self.lost_samples += 1
             self._prev_error = None
@@ -843,7 +844,7 @@ class AdaptiveSlidingController:
             else:
                 self._rate = raw
         self._prev_error = x_tilde
-        if self._estimator is not None and not relocking and np.all(np.isfinite(joint_angle)):
+        if self._estimator is not None and not relocking and np.isfinite(joint_angle).all():
             self._estimator.add(t, error - joint_angle)
             self._estimate_at = t            # the estimate itself waits for after_update()
         z = self._basis_vector(t)
@@ -852,7 +853,7 @@ class AdaptiveSlidingController:
         u = control_law(s, self._rate, d_hat, self.m_hat, gains, x_d_accel)
         limit = np.asarray(p.torque_limit)
         u = np.where(limit > 0.0, np.clip(u, -limit, limit), u)
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             u = np.zeros(N_AXES)
         if relocking:
             self._relock_progress(t, x_tilde)
@@ -910,7 +911,7 @@ class AdaptiveSlidingController:
         bound = p.relock_settle_rad
         if self._level_ms is not None:
             bound = max(bound, p.relock_settle_ratio * math.sqrt(float(np.max(self._level_ms))))
-        self._settled = self._settled + 1 if np.all(np.abs(x_tilde) <= bound) else 0
+        self._settled = self._settled + 1 if (np.abs(x_tilde) <= bound).all() else 0
         assert self._relock_start is not None
         if self._settled >= p.relock_settle_samples or t - self._relock_start >= p.relock_timeout_s - 1e-9:
             self._relock_start = None
@@ -956,6 +957,24 @@ class AdaptiveSlidingController:
             return f, np.ones(f.size, dtype=bool)
         return self._adaptive.frequencies_hz(), self._adaptive.active
 
+    def _path_rotation(self, freqs: np.ndarray, active: np.ndarray
+                       ) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """1/|P|, the sign of P(1), cos and sin of arg P at the pair frequencies (Hz), for the regressor.
+
+        Kept until the path or the pair frequencies change (every ``freq_update_interval_s`` at most):
+        the same values as computed afresh, without the complex polynomial evaluations per sample.
+        """
+        key = (self._path, freqs.tobytes(), active.tobytes())
+        cached = self._rotation
+        if cached is None or cached[0][0] is not key[0] or cached[0][1:] != key[1:]:
+            assert self._path is not None
+            resp = self._path.response(np.r_[0.0, freqs])
+            gain = 1.0 / np.maximum(np.abs(resp), 1e-9)
+            phase = np.angle(resp)
+            cached = (key, (gain, math.copysign(1.0, resp[0].real), np.cos(phase[1:]), np.sin(phase[1:])))
+            self._rotation = cached
+        return cached[1]
+
     def _regressor(self, z: np.ndarray) -> np.ndarray:
         """z̄: z itself (eq. 17), or z filtered by the path P (rotated by arg P, scaled by 1/|P|)."""
         if self.params.regressor == 'plain' or self._path is None:
@@ -965,17 +984,14 @@ class AdaptiveSlidingController:
             plain[0] *= self.params.constant_q_ratio
             return np.broadcast_to(plain, (N_AXES, z.size))
         freqs, active = self._pair_frequencies()
-        resp = self._path.response(np.r_[0.0, freqs])
-        gain = 1.0 / np.maximum(np.abs(resp), 1e-9)
-        phase = np.angle(resp)
+        gain, sign0, cp, sp = self._path_rotation(freqs, active)
         zbar = np.empty_like(z)
-        zbar[0] = z[0] * gain[0] * math.copysign(1.0, resp[0].real) * self.params.constant_q_ratio
+        zbar[0] = z[0] * gain[0] * sign0 * self.params.constant_q_ratio
         c, s = z[1::2], z[2::2]
-        cp, sp = np.cos(phase[1:]), np.sin(phase[1:])
         # Rotate each pair by +arg P: (√2 cos φ, √2 sin φ) → (√2 cos(φ + ψ), √2 sin(φ + ψ)).
         zbar[1::2] = gain[1:] * (c * cp - s * sp) * active
         zbar[2::2] = gain[1:] * (s * cp + c * sp) * active
-        if self._adaptive is None or np.all(self._slot_axes):
+        if self._adaptive is None or self._slot_axes.all():
             return np.broadcast_to(zbar, (N_AXES, z.size))
         per_axis = np.tile(zbar, (N_AXES, 1))
         per_axis[:, 1::2] *= self._slot_axes.T

@@ -32,6 +32,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped
 from pantilt_runtime.main import run_node
+from pantilt_runtime.realtime import declare_thread_priority
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -137,6 +138,7 @@ class ControllerNode(Node):
         """
         super().__init__('controller', **kwargs)
         self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
+        declare_thread_priority(self)
         self._declare_parameters()
         values = self._current_values()
         self._law_kind, self._law, self._model_path = self._build(values)   # may raise

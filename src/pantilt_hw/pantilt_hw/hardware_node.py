@@ -42,6 +42,7 @@ from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pantilt_runtime.allocator import keep_large_buffers
 from pantilt_runtime.executor import LowLatencyExecutor
+from pantilt_runtime.realtime import configure_sched_fifo, declare_thread_priority, process_thread_priority
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -354,6 +355,7 @@ class HardwareNode(LifecycleNode):
         """Declare the parameters; nothing is opened before *configure*."""
         super().__init__('hardware', **kwargs)
         self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
+        declare_thread_priority(self)
         for name, default, description, bounds, read_only in _PARAMETERS:
             descriptor = ParameterDescriptor(description=description, read_only=read_only)
             if bounds is not None:
@@ -866,6 +868,9 @@ def main(args: list[str] | None = None, _ready: Callable[[HardwareNode], None] |
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         executor = make_executor()
         node = HardwareNode()
+        refused = configure_sched_fifo(process_thread_priority([node]))
+        if refused:
+            node.get_logger().warning(refused)
         if not stop.is_set() and node.get_parameter('autostart').value:
             reason = start(node)
             if reason:

@@ -11,6 +11,7 @@ from rclpy.node import Node
 
 from pantilt_runtime.allocator import keep_large_buffers
 from pantilt_runtime.executor import LowLatencyExecutor
+from pantilt_runtime.realtime import configure_sched_fifo, process_thread_priority
 
 __all__ = ['run_node']
 
@@ -28,6 +29,9 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         config_errors: exceptions meaning "refused at start": logged as ``{what}: {reason}``, exit 1.
         what: how the refusal is worded in the log.
 
+    The process's threads go under SCHED_FIFO when a node's ``thread_priority`` parameter asks for it (the
+    highest of the nodes'; ``pantilt_runtime.realtime``), with a warning when that is not permitted.
+
     A signal during construction or spin is a clean stop (exit 0), also when the construction fails
     because the signal shut the context down under it. A second Ctrl-C during the teardown
     (a terminal and a launcher both signalling) is ignored, so it cannot break the teardown.
@@ -40,6 +44,9 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
     try:
         built = build()
         nodes = list(built) if isinstance(built, Sequence) else [built]
+        refused = configure_sched_fifo(process_thread_priority(nodes))
+        if refused and nodes:
+            nodes[0].get_logger().warning(refused)
         executor = LowLatencyExecutor()
         for node in nodes:
             executor.add_node(node)

@@ -30,6 +30,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from pantilt_runtime.main import run_node
+from pantilt_runtime.realtime import declare_thread_priority
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -96,6 +97,7 @@ class TrackerNode(Node):
         """
         super().__init__('tracker', **kwargs)
         self._trace = trace.recorder(self.get_name())   # None unless PANTILT_TRACE_DIR is set
+        declare_thread_priority(self)
         self._declare_parameters()
         self.tracker = CentroidTracker(self._tracker_parameters({}))
         self._fallback = self._fallback_intrinsics({})

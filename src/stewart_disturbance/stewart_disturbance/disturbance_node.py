@@ -22,6 +22,7 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Transform, Twist
 from pantilt_runtime.main import run_node
+from pantilt_runtime.realtime import declare_thread_priority
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -266,6 +267,7 @@ class DisturbanceNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('disturbance', **kwargs)
+        declare_thread_priority(self)
         self._names: list[str] = []
         try:
             for name, default, descriptor in _parameter_table():

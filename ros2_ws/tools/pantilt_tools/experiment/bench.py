@@ -161,26 +161,31 @@ def bench_table(quick: bool) -> dict[str, Any]:
     }
 
 
-def bench_graph_lockstep(quick: bool, compose: bool = False) -> dict[str, Any]:
+def bench_graph_lockstep(quick: bool, compose: bool = False, thread_priority: int | None = None
+                         ) -> dict[str, Any]:
     """Real-time factor of the graph in lock-step on the paper's two-axis 0.6 Hz case (ASC).
 
-    ``compose``: the tracker and the controller in one process (the vision/control container).
+    ``compose``: the tracker and the controller in one process (the vision/control container);
+    ``thread_priority``: SCHED_FIFO priority of every node process (None: ``GRAPH_THREAD_PRIORITY``).
     """
     from dataclasses import replace
 
     from pantilt_tools.experiment.cases import case_scenario, paper_cases
-    from pantilt_tools.experiment.graph import run_graph
+    from pantilt_tools.experiment.graph import GRAPH_THREAD_PRIORITY, run_graph
     from pantilt_tools.experiment.scenario import Phases
 
     case = next(c for c in paper_cases() if c.slug == 'both-0.6')
     scenario = case_scenario(case, 'asc')
     if quick:
         scenario = replace(scenario, phases=Phases(5.0, 10.0, 5.0))
-    result = run_graph(scenario, compose=compose)
+    if thread_priority is None:
+        thread_priority = GRAPH_THREAD_PRIORITY
+    result = run_graph(scenario, compose=compose, thread_priority=thread_priority)
     sim = result.score.end_s
     return {
         'scenario': scenario.name,
         'composed': compose,
+        'thread_priority': thread_priority,
         'sim_s': round(sim, 2),
         'wall_s': round(result.wall_time_s, 2),
         'real_time_factor': round(sim / result.wall_time_s, 2),
@@ -204,10 +209,13 @@ def _rss_mb(pid: int) -> float:
 WARMUP_FRAMES = 10
 
 
-def bench_live(seconds: float, compose: bool = False, round_trip: bool = True) -> dict[str, Any]:
+def bench_live(seconds: float, compose: bool = False, round_trip: bool = True,
+               thread_priority: int | None = None) -> dict[str, Any]:
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
 
     ``compose``: the tracker and the controller in one process (the vision/control container).
+    ``thread_priority``: SCHED_FIFO priority of every node process (None: ``GRAPH_THREAD_PRIORITY``; 0:
+    the default scheduler).
 
     ``latency_ms`` is the bar's figure: per image, from the hardware node's call to publish it to the
     return of the controller's publish of the effort command that answers it, both read on the host's
@@ -235,7 +243,7 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = True) -
 
     from pantilt_runtime import cdr, trace
     from pantilt_tools.experiment.cases import case_scenario, paper_cases
-    from pantilt_tools.experiment.graph import graph_nodes
+    from pantilt_tools.experiment.graph import GRAPH_THREAD_PRIORITY, graph_nodes
     from pantilt_tools.launch import Launch, free_domain_id
 
     case = next(c for c in paper_cases() if c.slug == 'both-0.6')
@@ -244,7 +252,7 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = True) -
         trace_dir = Path(tmp) / 'trace'
         live = [replace(n, env={**(n.env or {}), trace.ENV: str(trace_dir)})
                 for n in graph_nodes(scenario, Path(tmp), str(Path(tmp) / 'nodes.log'), live=True,
-                                     compose=compose)]
+                                     compose=compose, thread_priority=thread_priority)]
         domain = free_domain_id()
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
@@ -309,6 +317,7 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = True) -
     return {
         'seconds': seconds,
         'composed': compose,
+        'thread_priority': GRAPH_THREAD_PRIORITY if thread_priority is None else thread_priority,
         'frames': traced['frames'],
         'acks_matched': round_trip['n'],
         'warmup_frames_left_out': WARMUP_FRAMES,

@@ -352,8 +352,13 @@ def _write_params(directory: Path, name: str, values: Mapping[str, Any]) -> Path
     return path
 
 
+#: SCHED_FIFO priority of every node process in graph runs, live and lock-step (``thread_priority``, as
+#: ros2_control's default; docs/latency.md). Where it is not permitted the nodes warn and run on.
+GRAPH_THREAD_PRIORITY = 50
+
+
 def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = False,
-                compose: bool = False) -> list[Any]:
+                compose: bool = False, thread_priority: int | None = None) -> list[Any]:
     """The launch Nodes of the scenario, their parameter files written into ``directory``.
 
     Args:
@@ -362,6 +367,8 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
         log: file the nodes' output is appended to.
         live: wall clock (no sim time, no lock-step) instead of the simulator owning time.
         compose: the tracker and the controller in one process (``vision_control_container``).
+        thread_priority: SCHED_FIFO priority of every node process (0: the default scheduler; None:
+            ``GRAPH_THREAD_PRIORITY``).
     """
     from pantilt_tools.launch.graph import (
         controller_node,
@@ -373,9 +380,12 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
 
     output = f'file:{log}'
     sim = not live
-    hw = hardware_node(sim_time=sim, lockstep=sim, quiet=True)
-    tr = tracker_node(sim_time=sim, quiet=True)
-    ct = controller_node(sim_time=sim, quiet=True)   # the type is in the scenario's parameters file
+    if thread_priority is None:
+        thread_priority = GRAPH_THREAD_PRIORITY
+    hw = hardware_node(sim_time=sim, lockstep=sim, quiet=True, thread_priority=thread_priority)
+    tr = tracker_node(sim_time=sim, quiet=True, thread_priority=thread_priority)
+    # the type is in the scenario's parameters file
+    ct = controller_node(sim_time=sim, quiet=True, thread_priority=thread_priority)
     nodes = [
         replace(
             hw,
@@ -403,7 +413,7 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
         nodes[1:3] = [vision_control_container(nodes[1], nodes[2])]
     dist = disturbance_parameters(scenario, live=live)
     if dist is not None:
-        dn = disturbance_node(sim_time=sim, quiet=True)
+        dn = disturbance_node(sim_time=sim, quiet=True, thread_priority=thread_priority)
         nodes.append(
             replace(
                 dn, parameters=(*dn.parameters, _write_params(directory, 'disturbance', dist)), output=output
@@ -465,6 +475,7 @@ def run_graph(
     progress: TextIO | None = None,
     log_dir: str | Path | None = None,
     compose: bool = False,
+    thread_priority: int = GRAPH_THREAD_PRIORITY,
 ) -> RunResult:
     """Run ``scenario`` through the node graph in lock-step and score it.
 
@@ -476,6 +487,8 @@ def run_graph(
         log_dir: keep the nodes' output in ``log_dir/nodes.log`` (default: a temporary file, shown on
             failure).
         compose: the tracker and the controller in one process (docs/latency.md).
+        thread_priority: SCHED_FIFO priority of every node process (0: the default scheduler;
+            ``docs/latency.md``).
 
     Raises:
         GraphRunError: the graph failed (the message carries the tail of the nodes' log).
@@ -501,7 +514,7 @@ def run_graph(
         logs = Path(log_dir) if log_dir else tmp_path
         logs.mkdir(parents=True, exist_ok=True)
         log = logs / 'nodes.log'
-        nodes = graph_nodes(scenario, tmp_path, str(log), compose=compose)
+        nodes = graph_nodes(scenario, tmp_path, str(log), compose=compose, thread_priority=thread_priority)
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         recorder = None

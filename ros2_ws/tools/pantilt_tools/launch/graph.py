@@ -72,18 +72,29 @@ def _sim_time(sim_time: bool) -> list[str]:
     return ['-p', 'use_sim_time:=true'] if sim_time else []
 
 
+def _priority(thread_priority: int) -> list[str]:
+    """``thread_priority`` (SCHED_FIFO, ``pantilt_runtime.realtime``) when not 0."""
+    if not 0 <= thread_priority <= 99:
+        raise LaunchError(f'thread priority must be in 0..99, got {thread_priority}')
+    return ['-p', f'thread_priority:={thread_priority}'] if thread_priority else []
+
+
 def disturbance_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False,
-                     required: bool = True, quiet: bool = False) -> Node:
+                     required: bool = True, quiet: bool = False, thread_priority: int = 0) -> Node:
     """The Stewart base-disturbance generator (``stewart_disturbance disturbance``)."""
     return Node('stewart_disturbance', 'disturbance', name='disturbance',
                 parameters=node_parameters('disturbance', extra_params, quiet=quiet),
-                ros_arguments=_sim_time(sim_time), required=required)
+                ros_arguments=_sim_time(sim_time) + _priority(thread_priority), required=required)
 
 
 def hardware_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False, lockstep: bool = False,
-                  quiet: bool = False) -> Node:
-    """The pan/tilt hardware node with the ``sim`` backend; with ``sim_time`` it owns time (/clock)."""
-    args = ['-p', 'backend:=sim']
+                  quiet: bool = False, thread_priority: int = 0) -> Node:
+    """The pan/tilt hardware node with the ``sim`` backend; with ``sim_time`` it owns time (/clock).
+
+    ``thread_priority``: SCHED_FIFO priority of its process (0: the default scheduler), as for the
+    tracker and the controller.
+    """
+    args = ['-p', 'backend:=sim', *_priority(thread_priority)]
     if sim_time or lockstep:
         args += ['-p', 'sim_time:=true']
     if lockstep:
@@ -94,21 +105,21 @@ def hardware_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = F
 
 
 def tracker_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False,
-                 quiet: bool = False) -> Node:
+                 quiet: bool = False, thread_priority: int = 0) -> Node:
     """The vision tracker (centroid, eq. 5)."""
     return Node('pantilt_vision', 'tracker', name='tracker',
                 parameters=node_parameters('tracker', extra_params, quiet=quiet),
-                ros_arguments=_sim_time(sim_time), required=True)
+                ros_arguments=_sim_time(sim_time) + _priority(thread_priority), required=True)
 
 
 def controller_node(*, controller: str | None = None, extra_params: Sequence[str | Path] = (),
-                    sim_time: bool = False, quiet: bool = False) -> Node:
+                    sim_time: bool = False, quiet: bool = False, thread_priority: int = 0) -> Node:
     """The controller (``controller:=asc|avc|off``; None keeps the params file's choice).
 
     Raises:
-        LaunchError: On an unknown controller type.
+        LaunchError: On an unknown controller type, or a thread priority outside 0..99.
     """
-    args = _sim_time(sim_time)
+    args = _sim_time(sim_time) + _priority(thread_priority)
     if controller is not None:
         if controller not in CONTROLLERS:
             raise LaunchError(f"controller: '{controller}' must be one of {', '.join(CONTROLLERS)}")
