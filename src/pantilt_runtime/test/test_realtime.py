@@ -63,13 +63,18 @@ CHILD = textwrap.dedent('''
     started = threading.Event(); stop = threading.Event()
     def idle():
         started.set(); stop.wait()
-    before = threading.Thread(target=idle); before.start(); started.wait()
+    def policy(tid):
+        try:
+            return os.sched_getscheduler(tid)
+        except ProcessLookupError:   # a thread that has just ended
+            return None
+    before = threading.Thread(target=idle, daemon=True); before.start(); started.wait()
     reason = realtime.configure_sched_fifo(7)
     later = []
     def probe():
         later.append(os.sched_getscheduler(0))
     after = threading.Thread(target=probe); after.start(); after.join()
-    policies = {os.sched_getscheduler(int(t)) for t in os.listdir('/proc/self/task')}
+    policies = {policy(int(t)) for t in os.listdir('/proc/self/task')} - {None}
     stop.set(); before.join()
     print(json.dumps({'reason': reason, 'policies': sorted(policies), 'later': later[0],
                       'fifo': os.SCHED_FIFO, 'priority': os.sched_getparam(0).sched_priority}))
@@ -78,7 +83,7 @@ CHILD = textwrap.dedent('''
 
 def test_every_thread_and_every_later_thread_goes_under_sched_fifo_or_the_reason_is_given() -> None:
     out = json.loads(subprocess.run([sys.executable, '-c', CHILD], capture_output=True, text=True,
-                                    check=True).stdout)
+                                    check=True, timeout=60).stdout)
     fifo = out['fifo']
     if out['reason'] is None:                         # permitted (CAP_SYS_NICE or ulimit -r)
         assert out['policies'] == [fifo] and out['later'] == fifo and out['priority'] == 7
@@ -90,7 +95,7 @@ ROLLBACK = textwrap.dedent('''
     import os, threading
     from pantilt_runtime import realtime
     stop = threading.Event()
-    threading.Thread(target=stop.wait).start()
+    threading.Thread(target=stop.wait, daemon=True).start()
     calls = []
     real = os.sched_setscheduler
     def flaky(tid, policy, param):
@@ -108,6 +113,6 @@ ROLLBACK = textwrap.dedent('''
 
 def test_a_refusal_part_way_puts_the_changed_threads_back() -> None:
     out = subprocess.run([sys.executable, '-c', ROLLBACK], capture_output=True, text=True,
-                         check=True).stdout.splitlines()
+                         check=True, timeout=60).stdout.splitlines()
     assert 'Operation not permitted' in out[0] and 'running on the default scheduler' in out[0]
     assert out[1] == 'True'
