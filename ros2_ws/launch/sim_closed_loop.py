@@ -55,8 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--duration', type=float, default=0.0, metavar='S',
                        help='stop after S s of wall time (default 0: run until Ctrl-C)')
     group.add_argument('--thread-priority', type=int, default=DEFAULT_THREAD_PRIORITY, metavar='N',
-                       help='SCHED_FIFO priority of every node process, 1-99, or 0 for the default scheduler '
-                            f'(default {DEFAULT_THREAD_PRIORITY}; a node that may not use it warns and runs on)')
+                       help='SCHED_FIFO priority of every node process, 1-99, or 0 for the default '
+                            f'scheduler (default {DEFAULT_THREAD_PRIORITY}; a node that may not use it warns '
+                            'and runs on)')
     group.add_argument('--monitor', action='store_true',
                        help='print once a second the rates of images, angles, commands and the latest values')
 

@@ -154,7 +154,8 @@ class ControllerNode(Node):
         self._torque = np.zeros(2)
         self._state = 'waiting'
         self._counts = {name: 0 for name in (
-            'images', 'joint_states', 'dropped_angles', 'dropped_joint_states', 'out_of_order_angles',
+            'images', 'joint_states', 'dropped_angles', 'dropped_joint_states', 'dropped_found',
+            'out_of_order_angles',
             'out_of_order_joint_states', 'lost_frames', 'stale_vision', 'stale_joint_states', 'switches')}
         self._compute = {'sum': 0.0, 'max': 0.0, 'n': 0}
         self._rate_mark = (time.monotonic(), 0, 0)
@@ -169,9 +170,9 @@ class ControllerNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', QoSProfile(depth=10))
         # found before angles: the tracker publishes them in this order, and an executor serves the ready
         # subscriptions of one wait in creation order, so a frame's flag is in before its angles
-        self.create_subscription(Bool, '/vision/target_found', self._on_found, qos)
-        self.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, qos)
-        self.create_subscription(JointState, '/pantilt/joint_states', self._on_joint_states, qos)
+        self.create_subscription(Bool, '/vision/target_found', self._on_found, qos, raw=True)
+        self.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, qos, raw=True)
+        self.create_subscription(JointState, '/pantilt/joint_states', self._on_joint_states, qos, raw=True)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._parameters_set)
@@ -338,26 +339,39 @@ class ControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     @staticmethod
-    def _stamp(header: Header) -> float:
-        return header.stamp.sec + header.stamp.nanosec * 1e-9
+    def _stamp(sec: int, nanosec: int) -> float:
+        return sec + nanosec * 1e-9
 
-    def _on_found(self, msg: Bool) -> None:
-        self._found_flag = bool(msg.data)
+    # the inputs come as serialised bytes, read without building rclpy messages (docs/latency.md); bytes
+    # that are no message of the type are dropped and counted
+    def _on_found(self, data: bytes) -> None:
+        try:
+            self._found_flag = cdr.read_bool(data)
+        except cdr.CdrError as exc:
+            self._dropped('dropped_found', exc)
 
-    def _on_angles(self, msg: Vector3Stamped) -> None:
+    def _dropped(self, counter: str, exc: Exception) -> None:
+        self._counts[counter] += 1
+        self.get_logger().warning(f'message dropped: {exc}', throttle_duration_sec=5.0)
+
+    def _on_angles(self, data: bytes) -> None:
+        try:
+            msg = cdr.read_vector3_stamped(data)
+        except cdr.CdrError as exc:
+            self._dropped('dropped_angles', exc)
+            return
         if self._trace is not None:
-            stamp = msg.header.stamp
-            self._trace.mark('angles_received', stamp.sec * 1_000_000_000 + stamp.nanosec)
+            self._trace.mark('angles_received', msg.sec * 1_000_000_000 + msg.nanosec)
         self._counts['images'] += 1
-        t_img = self._stamp(msg.header)
-        check = classify_angles(msg.vector.x, msg.vector.y)
+        t_img = self._stamp(msg.sec, msg.nanosec)
+        check = classify_angles(msg.x, msg.y)
         if check is InputCheck.MALFORMED:
             self._counts['dropped_angles'] += 1
-            self._publish_command(self._torque, msg.header, 'image')
+            self._publish_command(self._torque, msg.sec, msg.nanosec, 'image')
             return
         if self._last_image_t is not None and t_img <= self._last_image_t:
             self._counts['out_of_order_angles'] += 1
-            self._publish_command(self._torque, msg.header, 'image')
+            self._publish_command(self._torque, msg.sec, msg.nanosec, 'image')
             return
         self._last_image_t = t_img
         now = self._now()
@@ -367,15 +381,15 @@ class ControllerNode(Node):
             self._counts['lost_frames'] += 1
         if self._law is None or not self._enabled:
             self._state = 'off' if self._law is None else 'disabled'
-            self._publish_command(np.zeros(2), msg.header, 'image')
+            self._publish_command(np.zeros(2), msg.sec, msg.nanosec, 'image')
             return
         if is_stale(self._js_receipt, now, self._timeout):
             self._state = 'joint_states_stale'
-            self._publish_command(np.zeros(2), msg.header, 'image')
+            self._publish_command(np.zeros(2), msg.sec, msg.nanosec, 'image')
             return
         q = self._buffer.angle_at(t_img)
         q = np.full(2, np.nan) if q is None else q
-        error = self._sign * np.array([msg.vector.x, msg.vector.y]) if found else np.full(2, np.nan)
+        error = self._sign * np.array([msg.x, msg.y]) if found else np.full(2, np.nan)
         start = time.perf_counter()
         torque = np.asarray(self._law.update(t_img, error, q, found), dtype=float)
         elapsed = time.perf_counter() - start
@@ -388,7 +402,7 @@ class ControllerNode(Node):
             self._state = 'diverged'
         if not np.all(np.isfinite(torque)):
             torque = np.zeros(2)
-        self._publish_command(torque, msg.header, 'image')
+        self._publish_command(torque, msg.sec, msg.nanosec, 'image')
         # the estimates and deferred work after the command and its ack: off the image → command path
         if hasattr(self._law, 'after_update'):
             self._law.after_update()
@@ -397,14 +411,19 @@ class ControllerNode(Node):
             if value is not None:
                 self._pub_estimates[name].publish(Float64MultiArray(data=[float(v) for v in value]))
 
-    def _joint_indices(self, msg: JointState) -> tuple[int, int] | None:
+    def _joint_indices(self, msg: cdr.JointStateView) -> tuple[int, int] | None:
         if all(name in msg.name for name in JOINT_NAMES):
             return msg.name.index('pan'), msg.name.index('tilt')
         if not msg.name and len(msg.position) >= 2:
             return 0, 1
         return None
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, data: bytes) -> None:
+        try:
+            msg = cdr.read_joint_state(data)
+        except cdr.CdrError as exc:
+            self._dropped('dropped_joint_states', exc)
+            return
         self._counts['joint_states'] += 1
         idx = self._joint_indices(msg)
         ok = idx is not None and len(msg.position) > max(idx)
@@ -413,22 +432,22 @@ class ControllerNode(Node):
             if len(msg.velocity) > max(idx):
                 qd = np.array([msg.velocity[idx[0]], msg.velocity[idx[1]]], dtype=float)
             else:
-                qd = self._rate_from_buffer(self._stamp(msg.header), q)
+                qd = self._rate_from_buffer(self._stamp(msg.sec, msg.nanosec), q)
             ok = bool(np.all(np.isfinite(q)) and np.all(np.isfinite(qd)))
         if not ok:
             self._counts['dropped_joint_states'] += 1
-            self._publish_command(self._torque, msg.header, 'joint_states')
+            self._publish_command(self._torque, msg.sec, msg.nanosec, 'joint_states')
             return
-        t_js = self._stamp(msg.header)
+        t_js = self._stamp(msg.sec, msg.nanosec)
         if not self._buffer.add(t_js, q, qd):
             self._counts['out_of_order_joint_states'] += 1
-            self._publish_command(self._torque, msg.header, 'joint_states')
+            self._publish_command(self._torque, msg.sec, msg.nanosec, 'joint_states')
             return
         now = self._now()
         self._js_receipt = now
         self._last_q = q
         if self._law is None or not self._enabled:
-            self._publish_command(np.zeros(2), msg.header, 'joint_states')
+            self._publish_command(np.zeros(2), msg.sec, msg.nanosec, 'joint_states')
             return
         if is_stale(self._vision_receipt, now, self._timeout):
             if self._vision_receipt is not None:
@@ -438,7 +457,7 @@ class ControllerNode(Node):
             torque = np.asarray(self._law.inner_command(t_js, q, qd), dtype=float)
         if not np.all(np.isfinite(torque)):
             torque = np.zeros(2)
-        self._publish_command(torque, msg.header, 'joint_states')
+        self._publish_command(torque, msg.sec, msg.nanosec, 'joint_states')
 
     def _rate_from_buffer(self, t: float, q: np.ndarray) -> np.ndarray:
         latest = self._buffer.latest
@@ -462,13 +481,14 @@ class ControllerNode(Node):
         return bool(getattr(self._law, 'diverged', False))
 
     # -- outputs ------------------------------------------------------------------------------------
-    def _publish_command(self, torque: np.ndarray, header: Header, frame_id: str) -> None:
+    def _publish_command(self, torque: np.ndarray, sec: int, nanosec: int, frame_id: str) -> None:
+        """The effort command, then its ack for the input stamped (sec, nanosec) of kind ``frame_id``."""
         self._torque = np.asarray(torque, dtype=float)
         # as bytes: no rclpy message built on the input → command path (docs/latency.md)
         self._pub_effort.publish(cdr.float64_multi_array(self._torque.tolist()))
         if self._trace is not None and frame_id == 'image':
-            self._trace.mark('command_published', header.stamp.sec * 1_000_000_000 + header.stamp.nanosec)
-        self._pub_processed.publish(cdr.header(header.stamp.sec, header.stamp.nanosec, frame_id))
+            self._trace.mark('command_published', sec * 1_000_000_000 + nanosec)
+        self._pub_processed.publish(cdr.header(sec, nanosec, frame_id))
 
     def diagnostics(self) -> DiagnosticStatus:
         """The node's status now (also published on /diagnostics)."""

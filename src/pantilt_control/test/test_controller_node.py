@@ -310,6 +310,21 @@ def test_malformed_angles_are_dropped_and_counted(make_rig, x: float, y: float) 
     assert rig.node.counts['dropped_angles'] == 1
 
 
+@pytest.mark.parametrize('topic, counter', [('angles', 'dropped_angles'), ('js', 'dropped_joint_states'),
+                                             ('found', 'dropped_found')])
+def test_bytes_that_are_no_message_are_dropped_and_counted(make_rig, topic: str, counter: str) -> None:
+    rig = make_rig(controller='asc')
+    rig.step(0.1)
+    samples, found = rig.node.law.samples, rig.node._found_flag
+    n_acks = len(rig.acks)
+    getattr(rig, topic).publish(b'\x00\x01\x00\x00')   # CDR header only: every field missing
+    rig.wait(lambda: rig.node.counts[counter] == 1, counter)
+    assert len(rig.acks) == n_acks                        # no stamp to acknowledge
+    assert rig.node.law.samples == samples and rig.node._found_flag is found
+    rig.step(0.2)                                         # and the loop goes on
+    assert rig.node.law.samples == samples + 1
+
+
 def test_non_finite_joint_states_are_dropped_and_counted(make_rig) -> None:
     rig = make_rig(controller='avc')
     rig.step(0.1)

@@ -23,16 +23,22 @@ from dataclasses import dataclass
 __all__ = [
     'CdrError',
     'ImageView',
+    'JointStateView',
     'TrajectoryPoint',
+    'Vector3StampedView',
     'bool_msg',
     'clock',
     'float64_multi_array',
     'header',
     'image',
     'joint_state',
+    'point_stamped',
+    'read_bool',
     'read_image',
+    'read_joint_state',
     'read_multi_dof_joint_trajectory',
     'read_stamp',
+    'read_vector3_stamped',
     'vector3_stamped',
 ]
 
@@ -122,6 +128,11 @@ def vector3_stamped(sec: int, nanosec: int, frame_id: str, x: float, y: float, z
     w.header(sec, nanosec, frame_id)
     w.pack('3d', x, y, z, alignment=8)
     return w.getvalue()
+
+
+def point_stamped(sec: int, nanosec: int, frame_id: str, x: float, y: float, z: float) -> bytes:
+    """``geometry_msgs/PointStamped`` (its layout is ``Vector3Stamped``'s: a header and three doubles)."""
+    return vector3_stamped(sec, nanosec, frame_id, x, y, z)
 
 
 def joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str], position: Sequence[float],
@@ -268,3 +279,70 @@ def read_multi_dof_joint_trajectory(data: bytes | memoryview) -> Trajectory:
         sec, nanosec = r.unpack('iI', 8, f'points[{k}].time_from_start')
         points.append(TrajectoryPoint(entries[0], entries[1], entries[2], (sec, nanosec)))
     return (stamp[0], stamp[1]), frame_id, names, tuple(points)
+
+
+def read_bool(data: bytes | memoryview) -> bool:
+    """A serialised ``std_msgs/Bool``.
+
+    Raises:
+        CdrError: not little-endian CDR, or no value byte.
+    """
+    r = _Reader(data, 'std_msgs/Bool')
+    (value,) = r.unpack('B', 1, 'data')
+    return value != 0
+
+
+@dataclass(frozen=True, slots=True)
+class Vector3StampedView:
+    """The fields of a serialised ``geometry_msgs/Vector3Stamped`` (or ``PointStamped``)."""
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    x: float
+    y: float
+    z: float
+
+
+def read_vector3_stamped(data: bytes | memoryview) -> Vector3StampedView:
+    """A serialised ``geometry_msgs/Vector3Stamped``.
+
+    Raises:
+        CdrError: not little-endian CDR, or truncated (the message names the field).
+    """
+    r = _Reader(data, 'geometry_msgs/Vector3Stamped')
+    sec, nanosec = r.unpack('iI', 8, 'header.stamp')
+    frame_id = r.string('header.frame_id')
+    x, y, z = struct.unpack('<3d', r._take(24, 8, 'vector'))
+    return Vector3StampedView(sec, nanosec, frame_id, x, y, z)
+
+
+@dataclass(frozen=True, slots=True)
+class JointStateView:
+    """The fields of a serialised ``sensor_msgs/JointState``; the arrays as tuples of floats."""
+
+    sec: int
+    nanosec: int
+    frame_id: str
+    name: tuple[str, ...]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    effort: tuple[float, ...]
+
+
+def read_joint_state(data: bytes | memoryview) -> JointStateView:
+    """A serialised ``sensor_msgs/JointState``.
+
+    Raises:
+        CdrError: not little-endian CDR, or truncated anywhere (the message names the field).
+    """
+    r = _Reader(data, 'sensor_msgs/JointState')
+    sec, nanosec = r.unpack('iI', 8, 'header.stamp')
+    frame_id = r.string('header.frame_id')
+    (n_names,) = r.unpack('I', 4, 'name length')
+    names = tuple(r.string(f'name[{i}]') for i in range(n_names))
+    arrays = []
+    for field in ('position', 'velocity', 'effort'):
+        (n,) = r.unpack('I', 4, f'{field} length')
+        arrays.append(struct.unpack(f'<{n}d', r._take(8 * n, 8, field)) if n else ())
+    return JointStateView(sec, nanosec, frame_id, names, *arrays)

@@ -11,7 +11,11 @@ path:
 - the entity lists are gathered once and again only after a node's entities change (rclpy wakes the
   executor on every create/destroy) or a node is added or removed;
 - one wait serves every entity found ready, subscriptions first (a message is not held up behind a
-  timer), then timers, services, clients, guard conditions and waitables (QoS events and the like);
+  timer), then timers, services, clients, guard conditions and waitables, each kind read from the wait
+  set in one call;
+- QoS event handlers (rclpy makes two per publisher and subscription) are in the wait every
+  ``EVENT_PERIOD_S`` (0.1 s), not in every one: a spin that blocks returns at least that often when a
+  node has them, and an event's callback runs at most that late;
 - plain callbacks are called directly; coroutine callbacks, waitables' ``execute`` and futures' done
   callbacks run as rclpy ``Task`` objects, resumed on later spins as ``SingleThreadedExecutor`` does.
 
@@ -23,11 +27,13 @@ by a callback is not called again in that spin.
 from __future__ import annotations
 
 import inspect
+import time
 from collections.abc import Callable
 from typing import Any
 
 from rclpy.client import Client
 from rclpy.context import Context
+from rclpy.event_handler import EventHandler
 from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException, TimeoutObject
 from rclpy.guard_condition import GuardCondition
@@ -38,7 +44,10 @@ from rclpy.task import Future, Task
 from rclpy.timer import Timer
 from rclpy.waitable import NumberOfEntities, Waitable
 
-__all__ = ['LowLatencyExecutor']
+__all__ = ['EVENT_PERIOD_S', 'LowLatencyExecutor']
+
+#: QoS event handlers are waited on at least this often (s); every other wait leaves them out.
+EVENT_PERIOD_S = 0.1
 
 
 def _timeout_ns(timeout_sec: float | TimeoutObject | None) -> int:
@@ -51,7 +60,7 @@ def _timeout_ns(timeout_sec: float | TimeoutObject | None) -> int:
 
 
 class _Plan:
-    """The entities waited on, in wait-set order, and a wait set sized for them."""
+    """The entities waited on, in wait-set order, their handles, and a wait set sized for them."""
 
     def __init__(self, executor: LowLatencyExecutor, context: Context) -> None:
         self.subscriptions: list[Subscription] = []
@@ -60,19 +69,21 @@ class _Plan:
         self.clients: list[Client] = []
         self.guards: list[GuardCondition] = []
         self.waitables: list[Waitable] = []
+        self.events: list[Waitable] = []
         for node in executor.get_nodes():
             self.subscriptions.extend(node.subscriptions)
             self.timers.extend(node.timers)
             self.services.extend(node.services)
             self.clients.extend(node.clients)
             self.guards.extend(node.guards)
-            self.waitables.extend(node.waitables)
-        # the executor's own guards last: an index below node_guards is a node's guard condition
-        self.node_guards = len(self.guards)
+            for waitable in node.waitables:
+                (self.events if isinstance(waitable, EventHandler) else self.waitables).append(waitable)
+        # the executor's own guards last: only the nodes' guard conditions have callbacks to call
+        node_guards = list(self.guards)
         self.guards.extend(g for g in (executor._guard, executor._sigint_gc) if g is not None)
         count = NumberOfEntities(len(self.subscriptions), len(self.guards), len(self.timers),
                                  len(self.clients), len(self.services))
-        for waitable in self.waitables:
+        for waitable in (*self.waitables, *self.events):
             count += waitable.get_num_entities()
         self.wait_set = _rclpy.WaitSet(
             count.num_subscriptions, count.num_guard_conditions, count.num_timers, count.num_clients,
@@ -80,6 +91,19 @@ class _Plan:
         self.coroutine = {id(e): inspect.iscoroutinefunction(e.callback)
                           for e in (*self.subscriptions, *self.timers, *self.services, *self.guards)
                           if getattr(e, 'callback', None) is not None}
+        # the rcl handles, added to the wait set before every wait, and the entity of each ready pointer
+        self.handles = {
+            'subscription': [e.handle for e in self.subscriptions],
+            'timer': [e.handle for e in self.timers],
+            'service': [e.handle for e in self.services],
+            'client': [e.handle for e in self.clients],
+            'guard_condition': [e.handle for e in self.guards],
+        }
+        self.at = {kind: {h.pointer: e for h, e in zip(handles, entities)}
+                   for (kind, handles), entities in zip(
+                       self.handles.items(),
+                       (self.subscriptions, self.timers, self.services, self.clients, node_guards))}
+        self.events_due = 0.0          # monotonic s: the next wait that includes the QoS events
 
 
 class LowLatencyExecutor(Executor):
@@ -129,35 +153,52 @@ class LowLatencyExecutor(Executor):
         plan = self._plan
         if plan is None:
             plan = self._plan = _Plan(self, self._context)
-        if not self._fill(plan):
+        timeout_ns = _timeout_ns(timeout_sec)
+        events = True
+        if plan.events:
+            # QoS events (incompatible QoS, lost messages...) are looked at every EVENT_PERIOD_S: each
+            # handler is a waitable of its own, two for every publisher and subscription, and adding and
+            # checking them all on every wait cost more than the rest of the wait (docs/latency.md)
+            now = time.monotonic()
+            events = now >= plan.events_due
+            if events:
+                plan.events_due = now + EVENT_PERIOD_S
+            else:
+                left_ns = max(0, int((plan.events_due - now) * 1e9))
+                timeout_ns = left_ns if timeout_ns < 0 else min(timeout_ns, left_ns)
+        if not self._fill(plan, events):
             self._plan = None  # an entity went away since the plan was made: make it again next time
             return
         with self._work_tracker:
-            plan.wait_set.wait(_timeout_ns(timeout_sec))
+            plan.wait_set.wait(timeout_ns)
             if self._is_shutdown:
                 return
             if not self._context.ok():
                 raise ExternalShutdownException()
-            self._dispatch(plan)
+            self._dispatch(plan, events)
         self._run_tasks()
 
-    def _fill(self, plan: _Plan) -> bool:
-        """Put the plan's handles into its wait set; False if one was destroyed."""
+    def _fill(self, plan: _Plan, events: bool = True) -> bool:
+        """Fill the wait set (the QoS events only if ``events``); False if a handle is gone."""
         ws = plan.wait_set
         ws.clear_entities()
+        handles = plan.handles
         try:
-            for sub in plan.subscriptions:
-                ws.add_subscription(sub.handle)
-            for tmr in plan.timers:
-                ws.add_timer(tmr.handle)
-            for srv in plan.services:
-                ws.add_service(srv.handle)
-            for cli in plan.clients:
-                ws.add_client(cli.handle)
-            for gc in plan.guards:
-                ws.add_guard_condition(gc.handle)
+            for handle in handles['subscription']:
+                ws.add_subscription(handle)
+            for handle in handles['timer']:
+                ws.add_timer(handle)
+            for handle in handles['service']:
+                ws.add_service(handle)
+            for handle in handles['client']:
+                ws.add_client(handle)
+            for handle in handles['guard_condition']:
+                ws.add_guard_condition(handle)
             for waitable in plan.waitables:
                 waitable.add_to_wait_set(ws)
+            if events:
+                for waitable in plan.events:
+                    waitable.add_to_wait_set(ws)
         except InvalidHandle:
             return False
         return True
@@ -168,22 +209,29 @@ class LowLatencyExecutor(Executor):
             return None
         return entity.callback(*args)
 
-    def _dispatch(self, plan: _Plan) -> None:
+    def _dispatch(self, plan: _Plan, events: bool = True) -> None:
         """Run the callback of every entity the wait found ready (stop if the plan went stale)."""
         ws = plan.wait_set
-        for i, sub in enumerate(plan.subscriptions):
-            if ws.is_ready('subscription', i) and self._plan is plan:
-                try:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                except InvalidHandle:
+        at = plan.at
+        subscriptions = at['subscription']
+        for pointer in ws.get_ready_entities('subscription'):
+            sub = subscriptions.get(pointer)
+            if sub is None or self._plan is not plan:
+                continue
+            try:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:
+                continue
+            if taken is not None:
+                if sub._callback_type is Subscription.CallbackType.MessageOnly:
+                    self._call(plan, sub, taken[0])
+                else:
+                    self._call(plan, sub, *taken)
+        if at['timer']:
+            for pointer in ws.get_ready_entities('timer'):
+                tmr = at['timer'].get(pointer)
+                if tmr is None or self._plan is not plan:
                     continue
-                if taken is not None:
-                    if sub._callback_type is Subscription.CallbackType.MessageOnly:
-                        self._call(plan, sub, taken[0])
-                    else:
-                        self._call(plan, sub, *taken)
-        for i, tmr in enumerate(plan.timers):
-            if ws.is_ready('timer', i) and self._plan is plan:
                 try:
                     if not tmr.handle.is_timer_ready():  # rcl reports cancelled timers ready
                         continue
@@ -191,8 +239,11 @@ class LowLatencyExecutor(Executor):
                 except InvalidHandle:
                     continue
                 self._call(plan, tmr)
-        for i, srv in enumerate(plan.services):
-            if ws.is_ready('service', i) and self._plan is plan:
+        if at['service']:
+            for pointer in ws.get_ready_entities('service'):
+                srv = at['service'].get(pointer)
+                if srv is None or self._plan is not plan:
+                    continue
                 try:
                     request, header = srv.handle.service_take_request(srv.srv_type.Request)
                 except InvalidHandle:
@@ -203,8 +254,11 @@ class LowLatencyExecutor(Executor):
                     self.create_task(self._serve_async, srv, request, header)
                 else:
                     srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-        for i, cli in enumerate(plan.clients):
-            if ws.is_ready('client', i) and self._plan is plan:
+        if at['client']:
+            for pointer in ws.get_ready_entities('client'):
+                cli = at['client'].get(pointer)
+                if cli is None or self._plan is not plan:
+                    continue
                 try:
                     header, response = cli.handle.take_response(cli.srv_type.Response)
                 except InvalidHandle:
@@ -217,11 +271,13 @@ class LowLatencyExecutor(Executor):
                     continue  # the request was cancelled
                 future._set_executor(self)
                 future.set_result(response)
-        for i, gc in enumerate(plan.guards[:plan.node_guards]):
-            # a trigger is consumed by the wait that saw it: called even when the plan went stale
-            if ws.is_ready('guard_condition', i) and gc.callback is not None:
-                self._call(plan, gc)
-        for waitable in plan.waitables:
+        if at['guard_condition']:
+            for pointer in ws.get_ready_entities('guard_condition'):
+                gc = at['guard_condition'].get(pointer)
+                # a trigger is consumed by the wait that saw it: called even when the plan went stale
+                if gc is not None and gc.callback is not None:
+                    self._call(plan, gc)
+        for waitable in (*plan.waitables, *plan.events) if events else plan.waitables:
             if self._plan is plan and waitable.is_ready(ws):
                 data = waitable.take_data()
                 for future in waitable._futures:

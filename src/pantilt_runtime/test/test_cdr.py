@@ -112,3 +112,50 @@ def test_read_multi_dof_joint_trajectory(frame_id: str, names: list[str]) -> Non
         assert p.time_from_start == (k, 10_000_000 * k)
     with pytest.raises(cdr.CdrError, match='truncated at points'):
         cdr.read_multi_dof_joint_trajectory(data[:-12])
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS)
+def test_point_stamped_and_read_vector3_stamped_of_rclpys_bytes(frame_id: str) -> None:
+    from geometry_msgs.msg import PointStamped
+
+    p = deserialize_message(cdr.point_stamped(3, 4, frame_id, 1.5, -2.5, 314.0), PointStamped)
+    assert (p.header.stamp.sec, p.header.stamp.nanosec, p.header.frame_id) == (3, 4, frame_id)
+    assert (p.point.x, p.point.y, p.point.z) == (1.5, -2.5, 314.0)
+    msg = Vector3Stamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = -5, 6, frame_id
+    msg.vector.x, msg.vector.y, msg.vector.z = 0.25, math.nan, -1e-300
+    v = cdr.read_vector3_stamped(serialize_message(msg))
+    assert (v.sec, v.nanosec, v.frame_id, v.x, v.z) == (-5, 6, frame_id, 0.25, -1e-300) and math.isnan(v.y)
+
+
+def test_read_bool_of_rclpys_bytes() -> None:
+    assert cdr.read_bool(serialize_message(Bool(data=True))) is True
+    assert cdr.read_bool(serialize_message(Bool(data=False))) is False
+
+
+@pytest.mark.parametrize('frame_id', FRAME_IDS[:5])
+@pytest.mark.parametrize('names', [[], ['pan'], ['pan', 'tilt'], ['pan_camera', 'tilt_camera', 'pan_joint']])
+def test_read_joint_state_of_rclpys_bytes(frame_id: str, names: list[str]) -> None:
+    n = len(names)
+    msg = JointState(name=names, position=[0.5 * i for i in range(n)], velocity=[-1.0 * i for i in range(n)],
+                     effort=[2.0] * min(n, 1))
+    msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id = 9, 10, frame_id
+    js = cdr.read_joint_state(serialize_message(msg))
+    assert (js.sec, js.nanosec, js.frame_id, js.name) == (9, 10, frame_id, tuple(names))
+    assert js.position == tuple(msg.position) and js.velocity == tuple(msg.velocity)
+    assert js.effort == tuple(msg.effort)
+
+
+@pytest.mark.parametrize('reader, data, where', [
+    (cdr.read_bool, b'', 'not little-endian CDR'),
+    (cdr.read_bool, b'\x00\x01\x00\x00', 'truncated at data'),
+    (cdr.read_vector3_stamped, b'\x00\x00\x00\x00' + bytes(40), 'not little-endian CDR'),
+    (cdr.read_vector3_stamped, cdr.header(1, 2, 'cam'), 'truncated at vector'),
+    (cdr.read_vector3_stamped, cdr.header(1, 2, 'cam')[:14], 'truncated at header.frame_id'),
+    (cdr.read_joint_state, cdr.header(1, 2, ''), 'truncated at name length'),
+    (cdr.read_joint_state, cdr.joint_state(1, 2, '', ['pan'], [1.0], [], [])[:-4], 'truncated at effort'),
+    (cdr.read_joint_state, cdr.joint_state(1, 2, '', ['pan'], [], [], [])[:30], 'truncated at name\\[0\\]'),
+])
+def test_readers_refuse_malformed_bytes_with_the_field(reader, data: bytes, where: str) -> None:
+    with pytest.raises(cdr.CdrError, match=where):
+        reader(data)

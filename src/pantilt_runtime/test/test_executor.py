@@ -194,3 +194,25 @@ def test_shutdown_returns_from_spin_once(node: Node, executor: LowLatencyExecuto
     start = time.monotonic()
     executor.spin_once(timeout_sec=1.0)      # no wait after shutdown
     assert time.monotonic() - start < 0.5
+
+
+def test_qos_events_are_served_though_not_in_every_wait(node: Node, executor: LowLatencyExecutor) -> None:
+    from pantilt_runtime.executor import EVENT_PERIOD_S
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+    from rclpy.qos import DurabilityPolicy
+
+    offered: list[object] = []
+    requested: list[object] = []
+    node.create_publisher(String, 'qos_topic', QoSProfile(depth=1, durability=DurabilityPolicy.VOLATILE),
+                          event_callbacks=PublisherEventCallbacks(incompatible_qos=offered.append))
+    node.create_subscription(
+        String, 'qos_topic', lambda m: None,
+        QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL),   # asks more than is offered
+        event_callbacks=SubscriptionEventCallbacks(incompatible_qos=requested.append))
+    spin_until(executor, lambda: offered and requested)
+    assert offered[0].total_count >= 1 and requested[0].total_count >= 1
+    # a blocking spin comes back to look at the events: a spin_once without work returns
+    start = time.monotonic()
+    executor.spin_once(timeout_sec=None)
+    assert time.monotonic() - start < 10 * EVENT_PERIOD_S
+

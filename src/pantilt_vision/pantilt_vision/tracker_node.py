@@ -40,10 +40,11 @@ from rcl_interfaces.msg import (
 )
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.time import Time
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Bool, Header
 
@@ -132,8 +133,9 @@ class TrackerNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', _OUTPUT_QOS)
         self.create_subscription(Image, '/camera/image_raw', self._on_image, qos_profile_sensor_data,
                                  raw=True)
-        self.create_subscription(CameraInfo, '/camera/camera_info', self._on_camera_info,
-                                 qos_profile_sensor_data)
+        self.create_subscription(CameraInfo, '/camera/camera_info', self._on_camera_info_bytes,
+                                 qos_profile_sensor_data, raw=True)
+        self._camera_info_body: bytes | None = None   # the last camera_info's bytes after its stamp
         period = self.get_parameter('diagnostics_period_s').value
         self.create_timer(period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         p = self.tracker.params
@@ -218,6 +220,25 @@ class TrackerNode(Node):
 
     # -- data path -------------------------------------------------------------------------------------
 
+    def _on_camera_info_bytes(self, data: bytes) -> None:
+        """A serialised camera_info: read only when it differs from the last one beyond its stamp.
+
+        A camera sends the same calibration with every frame; building the rclpy message each time cost
+        the tracker's executor the time the image after it waits for (docs/latency.md).
+        """
+        body = data[12:]    # encapsulation (4 bytes) and header.stamp (8 bytes) off
+        if body == self._camera_info_body:
+            return
+        try:
+            msg = deserialize_message(data, CameraInfo)
+        except _rclpy.RMWError as exc:   # rclpy's error for bytes that are no CameraInfo
+            self.invalid_camera_info += 1
+            self.last_invalid_reason = f'camera_info dropped: not a CameraInfo ({exc})'
+            self._camera_info_body = None
+            return
+        self._camera_info_body = body
+        self._on_camera_info(msg)
+
     def _on_camera_info(self, msg: CameraInfo) -> None:
         fx, cx, fy, cy = msg.k[0], msg.k[2], msg.k[4], msg.k[5]
         if not (all(math.isfinite(x) for x in (fx, fy, cx, cy)) and fx > 0.0 and fy > 0.0):
@@ -262,14 +283,13 @@ class TrackerNode(Node):
             key = msg.sec * 1_000_000_000 + msg.nanosec
             self._trace.mark('image_received', key, received_ns)
             self._trace.mark('angles_published', key)
-        published = self.get_clock().now()
-        header = Header(frame_id=msg.frame_id)
-        header.stamp.sec, header.stamp.nanosec = msg.sec, msg.nanosec
-        centroid = PointStamped(header=header)
-        centroid.point.x, centroid.point.y = (m.u - cx, m.v - cy) if m.found else (math.nan, math.nan)
-        centroid.point.z = float(m.m00)
-        self.centroid_pub.publish(centroid)
+        published_ns = self.get_clock().now().nanoseconds
+        du, dv = (m.u - cx, m.v - cy) if m.found else (math.nan, math.nan)
+        # as bytes too: with the controller in this process, this runs before its callback can
+        self.centroid_pub.publish(cdr.point_stamped(msg.sec, msg.nanosec, msg.frame_id, du, dv, float(m.m00)))
         if self._debug and self.debug_pub.get_subscription_count() > 0:
+            header = Header(frame_id=msg.frame_id)
+            header.stamp.sec, header.stamp.nanosec = msg.sec, msg.nanosec
             self._publish_debug(header, gray, m, cx, cy)
         self.frames += 1
         self._window_frames += 1
@@ -280,7 +300,7 @@ class TrackerNode(Node):
             self.last_lost_reason = m.reason
         self._frame_id = msg.frame_id
         self._processing_s.append(done - received)
-        self._latency_s.append((published - Time.from_msg(header.stamp)).nanoseconds * 1e-9)
+        self._latency_s.append((published_ns - (msg.sec * 1_000_000_000 + msg.nanosec)) * 1e-9)
 
     def _publish_debug(self, header: Header, gray: np.ndarray, m: Measurement, cx: float, cy: float) -> None:
         canvas = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)

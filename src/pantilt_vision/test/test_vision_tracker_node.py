@@ -189,6 +189,30 @@ def test_bytes_that_are_no_image_are_dropped_and_counted(make_harness):
     assert [stamp_of(a) for a in h.angles] == [(2, 0)]
 
 
+def test_camera_info_is_read_again_only_when_more_than_its_stamp_changed(make_harness, monkeypatch):
+    from pantilt_vision import tracker_node
+
+    h = make_harness()
+    reads: list[float] = []
+    real = tracker_node.deserialize_message
+    monkeypatch.setattr(tracker_node, 'deserialize_message',
+                        lambda data, kind: reads.append(1) or real(data, kind))
+    info = CameraInfo(width=W, height=H)
+    info.k = [1000.0, 0.0, 320.0, 0.0, 900.0, 240.0, 0.0, 0.0, 1.0]
+    for k in range(3):                                # the same calibration, a new stamp each time
+        info.header.stamp.sec = k
+        h.info_pub.publish(info)
+        h.send(h.image(render_disc(350.0, 260.0, 12.0), sec=10 + k))
+    assert len(reads) == 1 and h.tracker._camera_k[:2] == (1000.0, 900.0)
+    info.k = [800.0, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0]
+    h.info_pub.publish(info)                          # a new calibration is read
+    h.spin_until(lambda: h.tracker._camera_k[:2] == (800.0, 700.0))
+    h.info_pub.publish(b'\x00\x01\x00\x00' + bytes(20))   # bytes that are no CameraInfo
+    h.spin_until(lambda: h.tracker.invalid_camera_info == 1)
+    assert 'not a CameraInfo' in h.tracker.last_invalid_reason
+    assert len(reads) == 3
+
+
 def test_camera_info_intrinsics_take_over_from_the_parameters(make_harness):
     h = make_harness(focal_px=500.0, principal_point=[300.0, 200.0])
     h.send(h.image(render_disc(350.0, 260.0, 12.0), sec=1))
