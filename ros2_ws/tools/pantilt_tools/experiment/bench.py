@@ -209,7 +209,7 @@ def _rss_mb(pid: int) -> float:
 WARMUP_FRAMES = 10
 
 
-def bench_live(seconds: float, compose: bool = False, round_trip: bool = True,
+def bench_live(seconds: float, compose: bool = False, round_trip: bool = False,
                thread_priority: int | None = None) -> dict[str, Any]:
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
 
@@ -220,13 +220,16 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = True,
     ``latency_ms`` is the bar's figure: per image, from the hardware node's call to publish it to the
     return of the controller's publish of the effort command that answers it, both read on the host's
     monotonic clock by the nodes themselves (``pantilt_runtime.trace``, on for this run only), with the
-    stages between them in ``stages_ms``. ``round_trip_ms`` is what this process sees: from the image's
-    arrival here to the arrival here of the controller's ``/control/processed`` ack for that stamp
-    (published right after the command), which adds the ack's hop back and takes off part of the image's
-    hop. This process takes the image as raw bytes (the stamp read from them) on the low-latency executor,
-    so that measuring costs the two shared cores as little as it can. Only images published after control
-    is enabled count, and of them the first ``WARMUP_FRAMES`` are left out (the first one took 60 ms: the
-    law's first calls import and allocate).
+    stages between them in ``stages_ms``. Only images published after control is enabled count, and of
+    them the first ``WARMUP_FRAMES`` are left out (the first one took 60 ms: the law's first calls import
+    and allocate).
+
+    ``round_trip``: also take the images here (as raw bytes) and report ``round_trip_ms``, from an image's
+    arrival here to the arrival here of the controller's ``/control/processed`` ack for its stamp: the
+    figure earlier builds were measured by (it adds the ack's hop back and takes off part of the image's
+    hop). Off by default: it costs the two cores a third copy of every image, and with the nodes under
+    SCHED_FIFO this process, on the default scheduler, receives the image late, so the figure no longer
+    bounds anything (``docs/latency.md``).
     """
     import io
     import tempfile
@@ -431,7 +434,7 @@ def markdown(results: dict[str, Any]) -> str:
         g = results.get(key, {})
         if 'real_time_factor' in g:
             row(
-                f'graph in lock-step (paper both-0.6, ASC), {layout}',
+                f'graph in lock-step (paper both-0.6, ASC), {layout}{_priority(g)}',
                 f'{g["sim_s"]:.0f} s simulated in {g["wall_s"]:.1f} s wall: '
                 f'real-time factor {g["real_time_factor"]:.2f} (start-up {g["startup_s"]:.1f} s; '
                 f'after it {g["loop_real_time_factor"]:.2f})',
@@ -442,7 +445,7 @@ def markdown(results: dict[str, Any]) -> str:
         if live.get('latency_ms', {}).get('median') is not None:
             lat = live['latency_ms']
             row(
-                f'live graph: image publication → effort command publication, {layout}',
+                f'live graph: image publication → effort command publication, {layout}{_priority(live)}',
                 f'median {lat["median"]:.2f} ms, p99 {lat["p99"]:.2f} ms ({lat["n"]} frames)',
             )
             for stage, d in live.get('stages_ms', {}).items():
@@ -460,6 +463,13 @@ def markdown(results: dict[str, Any]) -> str:
         if isinstance(value, dict) and 'error' in value:
             row(f'{name}: FAILED', value['error'].replace('|', '/').splitlines()[0])
     return '\n'.join(lines) + '\n'
+
+
+def _priority(section: dict[str, Any]) -> str:
+    value = section.get('thread_priority')
+    if value is None:
+        return ''
+    return f', nodes under SCHED_FIFO {value}' if value else ', nodes on the default scheduler'
 
 
 def cpu_reference_ns() -> float:
