@@ -10,6 +10,9 @@ controller:
     controller: asc                 # asc | avc | off (switchable at run time)
     preset: default                 # default | paper (| fixed_basis for the ASC); read-only
     enabled: true                   # also the ~/enable service (std_srvs/SetBool)
+    # SCHED_FIFO priority of every thread of the process (1-99; 0: the default scheduler); read-only.
+    # Graph runs and sim_closed_loop.py give 50 (docs/latency.md, section 8).
+    thread_priority: 0
     # AVC secondary path: relative names are looked up in $PANTILT_WS/config, then share/pantilt_control/config.
     # It must have been identified at frame_rate_hz (avc_secondary_path_100hz.yaml for 100 frames/s).
     model_file: avc_secondary_path_10hz.yaml

@@ -7,6 +7,9 @@
     lookahead_s: 0.25
     lookahead_step_s: 0.01
     autostart: true
+    # SCHED_FIFO priority of every thread of the process (1-99; 0: the default scheduler); read-only.
+    # Graph runs and sim_closed_loop.py give 50 (docs/latency.md, section 8).
+    thread_priority: 0
     frame_id: stewart_home
     waveform: tones
     tones:

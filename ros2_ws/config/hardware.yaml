@@ -7,6 +7,9 @@ hardware:
   ros__parameters:
     backend: sim                  # read-only; `sim` is the only backend so far
     autostart: true               # configure + activate at start (read-only)
+    # SCHED_FIFO priority of every thread of the process (1-99; 0: the default scheduler); read-only.
+    # Graph runs and sim_closed_loop.py give 50 (docs/latency.md, section 8).
+    thread_priority: 0
     seed: 0                       # RVDT noise, image noise and delivery jitter
     # Time. sim_time false: paced by the wall clock, stamps are wall time. true: the node owns time and
     # publishes /clock every clock_period_s of sim time (run the other nodes with use_sim_time:=true).

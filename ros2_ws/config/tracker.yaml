@@ -7,6 +7,9 @@ tracker:
     # screen, (B - gray)/(B - D) on the edge band; sub-pixel exact) or `binary` (the paper's 0/1
     # thresholded, negated image).
     mode: weighted
+    # SCHED_FIFO priority of every thread of the process (1-99; 0: the default scheduler); read-only.
+    # Graph runs and sim_closed_loop.py give 50 (docs/latency.md, section 8).
+    thread_priority: 0
     # Threshold: `fixed` at threshold_level (8-bit gray), or `otsu` (histogram of every
     # otsu_subsample-th pixel; the frame is "lost" when Otsu's class means differ by < min_contrast).
     threshold_mode: fixed

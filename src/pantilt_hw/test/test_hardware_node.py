@@ -128,7 +128,10 @@ def test_config_file_mirrors_the_defaults(ros):
                 yield f'{prefix}{key}', value
 
     values = dict(flatten(yaml.safe_load(path.read_text())['hardware']['ros__parameters']))
-    defaults = ros[1](hardware()).parameter_values()
+    node = ros[1](hardware())
+    # the process's scheduling (pantilt_runtime.realtime), declared beside the simulator's parameters
+    assert values.pop('thread_priority') == node.get_parameter('thread_priority').value == 0
+    defaults = node.parameter_values()
     assert set(values) <= set(defaults)
     assert {k for k, v in defaults.items() if v is not None} == set(values)
     for key, value in values.items():

@@ -36,6 +36,7 @@ def parameters(*files: Path) -> dict:
     """Declared defaults, then each params file in order (an empty list does not clear, as in rcl)."""
     p = {name: ([] if not isinstance(d, bool | int | float | str | list) else d)
          for name, d, _ in _parameter_table()}
+    p['thread_priority'] = 0                  # declared by pantilt_runtime.realtime beside the table
     for f in files:
         doc = yaml.safe_load(f.read_text())
         for name, v in flatten(doc['/**']['ros__parameters']).items():
