@@ -24,6 +24,7 @@ import os
 import re
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
@@ -344,21 +345,23 @@ class ControllerNode(Node):
 
     # the inputs come as serialised bytes, read without building rclpy messages (docs/latency.md); bytes
     # that are no message of the type are dropped and counted
-    def _on_found(self, data: bytes) -> None:
+    def _read(self, reader: Callable[[bytes], Any], data: bytes, counter: str) -> Any:
+        """``reader(data)``, or None when the bytes are no such message (counted in ``counter``)."""
         try:
-            self._found_flag = cdr.read_bool(data)
+            return reader(data)
         except cdr.CdrError as exc:
-            self._dropped('dropped_found', exc)
+            self._counts[counter] += 1
+            self.get_logger().warning(f'message dropped: {exc}', throttle_duration_sec=5.0)
+            return None
 
-    def _dropped(self, counter: str, exc: Exception) -> None:
-        self._counts[counter] += 1
-        self.get_logger().warning(f'message dropped: {exc}', throttle_duration_sec=5.0)
+    def _on_found(self, data: bytes) -> None:
+        found = self._read(cdr.read_bool, data, 'dropped_found')
+        if found is not None:
+            self._found_flag = found
 
     def _on_angles(self, data: bytes) -> None:
-        try:
-            msg = cdr.read_vector3_stamped(data)
-        except cdr.CdrError as exc:
-            self._dropped('dropped_angles', exc)
+        msg = self._read(cdr.read_vector3_stamped, data, 'dropped_angles')
+        if msg is None:
             return
         if self._trace is not None:
             self._trace.mark('angles_received', msg.sec * 1_000_000_000 + msg.nanosec)
@@ -419,10 +422,8 @@ class ControllerNode(Node):
         return None
 
     def _on_joint_states(self, data: bytes) -> None:
-        try:
-            msg = cdr.read_joint_state(data)
-        except cdr.CdrError as exc:
-            self._dropped('dropped_joint_states', exc)
+        msg = self._read(cdr.read_joint_state, data, 'dropped_joint_states')
+        if msg is None:
             return
         self._counts['joint_states'] += 1
         idx = self._joint_indices(msg)

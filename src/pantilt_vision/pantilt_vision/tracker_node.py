@@ -136,6 +136,7 @@ class TrackerNode(Node):
         self.create_subscription(CameraInfo, '/camera/camera_info', self._on_camera_info_bytes,
                                  qos_profile_sensor_data, raw=True)
         self._camera_info_body: bytes | None = None   # the last camera_info's bytes after its stamp
+        self._camera_info_invalid = False              # ... and whether its calibration was refused
         period = self.get_parameter('diagnostics_period_s').value
         self.create_timer(period, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))
         p = self.tracker.params
@@ -228,6 +229,8 @@ class TrackerNode(Node):
         """
         body = data[12:]    # encapsulation (4 bytes) and header.stamp (8 bytes) off
         if body == self._camera_info_body:
+            if self._camera_info_invalid:   # the same invalid calibration again: counted again
+                self.invalid_camera_info += 1
             return
         try:
             msg = deserialize_message(data, CameraInfo)
@@ -236,8 +239,10 @@ class TrackerNode(Node):
             self.last_invalid_reason = f'camera_info dropped: not a CameraInfo ({exc})'
             self._camera_info_body = None
             return
-        self._camera_info_body = body
+        invalid_before = self.invalid_camera_info
         self._on_camera_info(msg)
+        self._camera_info_body = body
+        self._camera_info_invalid = self.invalid_camera_info > invalid_before
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
         fx, cx, fy, cy = msg.k[0], msg.k[2], msg.k[4], msg.k[5]

@@ -211,6 +211,12 @@ def test_camera_info_is_read_again_only_when_more_than_its_stamp_changed(make_ha
     h.spin_until(lambda: h.tracker.invalid_camera_info == 1)
     assert 'not a CameraInfo' in h.tracker.last_invalid_reason
     assert len(reads) == 3
+    info.k = [math.nan, 0.0, 320.0, 0.0, 700.0, 240.0, 0.0, 0.0, 1.0]
+    for k in range(2):                                # invalid, twice: read once, counted twice
+        info.header.stamp.sec = 100 + k
+        h.info_pub.publish(info)
+        h.spin_until(lambda k=k: h.tracker.invalid_camera_info == 2 + k)
+    assert len(reads) == 4 and h.tracker._camera_k is None
 
 
 def test_camera_info_intrinsics_take_over_from_the_parameters(make_harness):
