@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from rclpy.client import Client
@@ -209,15 +209,21 @@ class LowLatencyExecutor(Executor):
             return None
         return entity.callback(*args)
 
+    def _ready(self, plan: _Plan, kind: str) -> Iterator[Any]:
+        """The entities of ``kind`` the wait found ready, in wait-set order, while ``plan`` is current."""
+        entities = plan.at[kind]
+        if not entities:
+            return
+        for pointer in plan.wait_set.get_ready_entities(kind):
+            entity = entities.get(pointer)
+            if entity is not None and self._plan is plan:
+                yield entity
+
     def _dispatch(self, plan: _Plan, events: bool = True) -> None:
         """Run the callback of every entity the wait found ready (stop if the plan went stale)."""
         ws = plan.wait_set
         at = plan.at
-        subscriptions = at['subscription']
-        for pointer in ws.get_ready_entities('subscription'):
-            sub = subscriptions.get(pointer)
-            if sub is None or self._plan is not plan:
-                continue
+        for sub in self._ready(plan, 'subscription'):
             try:
                 taken = sub.handle.take_message(sub.msg_type, sub.raw)
             except InvalidHandle:
@@ -227,50 +233,38 @@ class LowLatencyExecutor(Executor):
                     self._call(plan, sub, taken[0])
                 else:
                     self._call(plan, sub, *taken)
-        if at['timer']:
-            for pointer in ws.get_ready_entities('timer'):
-                tmr = at['timer'].get(pointer)
-                if tmr is None or self._plan is not plan:
+        for tmr in self._ready(plan, 'timer'):
+            try:
+                if not tmr.handle.is_timer_ready():  # rcl reports cancelled timers ready
                     continue
-                try:
-                    if not tmr.handle.is_timer_ready():  # rcl reports cancelled timers ready
-                        continue
-                    tmr.handle.call_timer()
-                except InvalidHandle:
-                    continue
-                self._call(plan, tmr)
-        if at['service']:
-            for pointer in ws.get_ready_entities('service'):
-                srv = at['service'].get(pointer)
-                if srv is None or self._plan is not plan:
-                    continue
-                try:
-                    request, header = srv.handle.service_take_request(srv.srv_type.Request)
-                except InvalidHandle:
-                    continue
-                if header is None:
-                    continue
-                if plan.coroutine.get(id(srv)):
-                    self.create_task(self._serve_async, srv, request, header)
-                else:
-                    srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
-        if at['client']:
-            for pointer in ws.get_ready_entities('client'):
-                cli = at['client'].get(pointer)
-                if cli is None or self._plan is not plan:
-                    continue
-                try:
-                    header, response = cli.handle.take_response(cli.srv_type.Response)
-                except InvalidHandle:
-                    continue
-                if header is None:
-                    continue
-                try:
-                    future = cli.get_pending_request(header.request_id.sequence_number)
-                except KeyError:
-                    continue  # the request was cancelled
-                future._set_executor(self)
-                future.set_result(response)
+                tmr.handle.call_timer()
+            except InvalidHandle:
+                continue
+            self._call(plan, tmr)
+        for srv in self._ready(plan, 'service'):
+            try:
+                request, header = srv.handle.service_take_request(srv.srv_type.Request)
+            except InvalidHandle:
+                continue
+            if header is None:
+                continue
+            if plan.coroutine.get(id(srv)):
+                self.create_task(self._serve_async, srv, request, header)
+            else:
+                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+        for cli in self._ready(plan, 'client'):
+            try:
+                header, response = cli.handle.take_response(cli.srv_type.Response)
+            except InvalidHandle:
+                continue
+            if header is None:
+                continue
+            try:
+                future = cli.get_pending_request(header.request_id.sequence_number)
+            except KeyError:
+                continue  # the request was cancelled
+            future._set_executor(self)
+            future.set_result(response)
         if at['guard_condition']:
             for pointer in ws.get_ready_entities('guard_condition'):
                 gc = at['guard_condition'].get(pointer)
