@@ -328,7 +328,8 @@ def preset(name: str, **overrides: Any) -> AscParameters:
 
 def saturation(value: ArrayLike) -> np.ndarray:
     """sat(x) = clip(x, −1, 1), the boundary-layer function of eq. 9."""
-    return np.clip(np.asarray(value, dtype=float), -1.0, 1.0)
+    # minimum(maximum()) is np.clip's arithmetic without its Python wrappers (a few µs per call)
+    return np.minimum(np.maximum(np.asarray(value, dtype=float), -1.0), 1.0)
 
 
 def sliding_surface(error: ArrayLike, error_rate: ArrayLike, sliding_lambda: float) -> np.ndarray:
@@ -645,7 +646,8 @@ class DacModulator:
 
     def quantise(self, u: ArrayLike) -> np.ndarray:
         """The D/A code nearest to ``u`` (N·m), as a torque (N·m)."""
-        codes = np.clip(np.round(np.asarray(u, dtype=float) / self.lsb), self._code_min, self._code_max)
+        codes = np.minimum(np.maximum(np.round(np.asarray(u, dtype=float) / self.lsb), self._code_min),
+                           self._code_max)
         return codes * self.lsb
 
     def step(self, now: float, held_wanted: ArrayLike, next_wanted: ArrayLike, periodic: bool) -> np.ndarray:
@@ -721,6 +723,8 @@ class AdaptiveSlidingController:
         self._rotation: tuple[tuple[Any, ...], tuple[np.ndarray, float, np.ndarray, np.ndarray]] | None = None
         self._modulator = DacModulator(p.dac_bits, p.dac_full_scale) if p.dac_bits > 0 else None
         self._relock_params = p.replace(sliding_lambda=p.relock_lambda, eta=p.relock_eta)
+        self._torque_limit = np.asarray(p.torque_limit, dtype=float)
+        self._limited = self._torque_limit > 0.0
         self.reset()
 
     # -- protocol ------------------------------------------------------------------------------------
@@ -851,8 +855,8 @@ class AdaptiveSlidingController:
         s = sliding_surface(x_tilde, self._rate, gains.sliding_lambda)
         d_hat = self.w_hat @ z
         u = control_law(s, self._rate, d_hat, self.m_hat, gains, x_d_accel)
-        limit = np.asarray(p.torque_limit)
-        u = np.where(limit > 0.0, np.clip(u, -limit, limit), u)
+        limit = self._torque_limit
+        u = np.where(self._limited, np.minimum(np.maximum(u, -limit), limit), u)
         if not np.isfinite(u).all():
             u = np.zeros(N_AXES)
         if relocking:
@@ -979,10 +983,10 @@ class AdaptiveSlidingController:
         """z̄: z itself (eq. 17), or z filtered by the path P (rotated by arg P, scaled by 1/|P|)."""
         if self.params.regressor == 'plain' or self._path is None:
             if self.params.constant_q_ratio == 1.0:
-                return np.broadcast_to(z, (N_AXES, z.size))
+                return np.array((z, z), dtype=float)
             plain = np.array(z, dtype=float)
             plain[0] *= self.params.constant_q_ratio
-            return np.broadcast_to(plain, (N_AXES, z.size))
+            return np.array((plain, plain))
         freqs, active = self._pair_frequencies()
         gain, sign0, cp, sp = self._path_rotation(freqs, active)
         zbar = np.empty_like(z)
@@ -992,7 +996,7 @@ class AdaptiveSlidingController:
         zbar[1::2] = gain[1:] * (c * cp - s * sp) * active
         zbar[2::2] = gain[1:] * (s * cp + c * sp) * active
         if self._adaptive is None or self._slot_axes.all():
-            return np.broadcast_to(zbar, (N_AXES, z.size))
+            return np.array((zbar, zbar))   # one row per axis (N_AXES = 2); cheaper than broadcast_to
         per_axis = np.tile(zbar, (N_AXES, 1))
         per_axis[:, 1::2] *= self._slot_axes.T
         per_axis[:, 2::2] *= self._slot_axes.T

@@ -454,12 +454,13 @@ class CentroidTracker:
         x0, x1 = max(0, int(u - hx)), min(w, int(u + hx) + 2)
         y0, y1 = max(0, int(v - hy)), min(h, int(v + hy) + 2)
         window = mask[y0:y1, x0:x1]
-        rim = ((y0 > 0 and window[0].any()) or (y1 < h and window[-1].any())
-               or (x0 > 0 and window[:, 0].any()) or (x1 < w and window[:, -1].any()))
+        bx, by, bw, bh = cv2.boundingRect(window)
+        # the window's box touches one of its edges that lies inside the mask: a mask pixel on that rim
+        rim = bw > 0 and ((y0 > 0 and by == 0) or (y1 < h and by + bh == y1 - y0)
+                          or (x0 > 0 and bx == 0) or (x1 < w and bx + bw == x1 - x0))
         if rim:   # the blob reaches beyond ±3σ (an odd shape or clutter): the box of the whole mask
             bx, by, bw, bh = cv2.boundingRect(mask)
             return bx, by, bx + bw - 1, by + bh - 1
-        bx, by, bw, bh = cv2.boundingRect(window)
         return bx + x0, by + y0, bx + x0 + bw - 1, by + y0 + bh - 1
 
     def _largest_component(self, mask: np.ndarray, x0: int, y0: int, shape: tuple[int, int]) -> _Blob | str:
@@ -511,15 +512,15 @@ class CentroidTracker:
             rims.append(roi[:, -1])
         if not rims:
             rims = [roi[0], roi[-1], roi[:, 0], roi[:, -1]]
-        background = float(sum(float(r.sum()) for r in rims)) / float(sum(r.size for r in rims))
+        rim = np.concatenate(rims)   # the corners twice, as four separate sums would count them
+        background = float(rim.sum()) / float(rim.size)
         if blob.label and self._labels is not None:
             own = self._own_mask(blob.label, x0, y0, x1, y1)
         else:
             own = self._threshold(roi, self._level)
         interior = cv2.erode(own, self._kernel, borderType=cv2.BORDER_REPLICATE)
         outer = cv2.dilate(own, self._kernel)
-        inside = interior.astype(bool)
-        has_interior = bool(inside.any())
+        has_interior = cv2.countNonZero(interior) > 0
         if has_interior:
             target_level = cv2.mean(roi, interior)[0]
         else:       # a blob too thin for an interior: the darkest (brightest) pixel stands for D
@@ -527,9 +528,11 @@ class CentroidTracker:
         contrast = background - target_level if self.params.negate else target_level - background
         if contrast < 1.0:
             return f'no contrast between target and background ({contrast:.1f} gray levels)'
-        f = (np.float32(background) - roi.astype(np.float32)) * np.float32(1.0 / (background - target_level))
+        f = roi.astype(np.float32)
+        np.subtract(np.float32(background), f, out=f)
+        f *= np.float32(1.0 / (background - target_level))
         if has_interior:
-            f[inside] = 1.0
+            np.copyto(f, 1.0, where=interior.view(bool))   # the eroded mask holds 0/1
         f *= outer
         moments = cv2.moments(f)
         area = moments['m00']
