@@ -193,6 +193,54 @@ def test_small_speck_far_away_does_not_bias_the_weighted_centroid():
     assert binary.u - 320.3 > 0.15
 
 
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    rows, cols = np.nonzero(mask)
+    return int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max())
+
+
+def _reference_extent(mask: np.ndarray, u: float, v: float,
+                      moments: dict) -> tuple[tuple[int, int, int, int], bool]:
+    """The blob's box by its definition: the ±3σ window's mask pixels, or the whole mask's (True) if any is
+    on a rim of the window that lies inside the mask."""
+    h, w = mask.shape
+    area = moments['m00']
+    hx = 3.0 * math.sqrt(max(moments['mu20'], 0.0) / area) + 3.0
+    hy = 3.0 * math.sqrt(max(moments['mu02'], 0.0) / area) + 3.0
+    x0, x1 = max(0, int(u - hx)), min(w, int(u + hx) + 2)
+    y0, y1 = max(0, int(v - hy)), min(h, int(v + hy) + 2)
+    window = mask[y0:y1, x0:x1]
+    if ((y0 > 0 and window[0].any()) or (y1 < h and window[-1].any())
+            or (x0 > 0 and window[:, 0].any()) or (x1 < w and window[:, -1].any())):
+        return _box(mask), True
+    bx0, by0, bx1, by1 = _box(window)
+    return (bx0 + x0, by0 + y0, bx1 + x0, by1 + y0), False
+
+
+def test_blob_box_is_the_windows_or_the_whole_masks():
+    cv2 = pytest.importorskip('cv2')
+    rng = np.random.default_rng(7)
+    tracker = CentroidTracker()
+    whole = left_out = 0
+    for _ in range(300):
+        image = render_disc(float(rng.uniform(25, 103)), float(rng.uniform(25, 103)),
+                            float(rng.uniform(3, 20)), Screen(width=128, height=128))
+        for _ in range(int(rng.integers(0, 3))):   # specks anywhere
+            image[rng.integers(0, 128), rng.integers(0, 128)] = 0
+        mask = (image <= 128).astype(np.uint8)
+        if rng.random() < 0.5:   # and one about where the blob's ±3σ window ends
+            m = cv2.moments(mask)
+            reach = 3.0 * math.sqrt(m['mu20'] / m['m00']) + 3.0 + float(rng.integers(-1, 3))
+            col = min(127, int(m['m10'] / m['m00'] + reach))
+            mask[int(m['m01'] / m['m00']), col] = 1
+        moments = cv2.moments(mask)
+        u, v = moments['m10'] / moments['m00'], moments['m01'] / moments['m00']
+        expected, of_whole_mask = _reference_extent(mask, u, v, moments)
+        whole += of_whole_mask
+        left_out += expected != _box(mask)   # a speck beyond the window, not in the blob's box
+        assert tracker._extent(mask, u, v, moments) == expected
+    assert whole > 10 and left_out > 10   # both branches were taken
+
+
 # -- threshold choice ------------------------------------------------------------------------------------
 
 def test_otsu_level_is_midway_on_a_two_level_image():
