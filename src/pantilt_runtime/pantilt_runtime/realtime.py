@@ -14,13 +14,15 @@ on the default scheduler, as ros2_control's ``controller_manager`` does.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+import threading
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 
 from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 __all__ = ['MAX_PRIORITY', 'PARAMETER', 'configure_sched_fifo', 'declare_thread_priority',
-           'process_thread_priority']
+           'process_thread_priority', 'sched_fifo_while']
 
 #: The node parameter's name.
 PARAMETER = 'thread_priority'
@@ -75,6 +77,41 @@ def configure_sched_fifo(priority: int) -> str | None:
         return (f'cannot set SCHED_FIFO priority {priority}: {exc.strerror or exc} (needs CAP_SYS_NICE or '
                 f'ulimit -r >= {priority}); running on the default scheduler')
     return None
+
+
+@contextmanager
+def sched_fifo_while(priority: int) -> Iterator[str | None]:
+    """Every thread of this process under SCHED_FIFO at ``priority`` inside the ``with``, then as before.
+
+    For a process that records nodes running under SCHED_FIFO (the experiment runner): on the default
+    scheduler it gets a core only when no node wants one, falls behind the graph and scores less than the
+    run (``docs/latency.md`` § 15). Yields what :func:`configure_sched_fifo` returns. On exit every thread
+    gets back the policy it had on entry; threads started inside get the calling thread's.
+    """
+    saved = _policies() if priority else {}
+    refused = configure_sched_fifo(priority)
+    try:
+        yield refused
+    finally:
+        if priority and refused is None:
+            default = saved.get(threading.get_native_id(), (os.SCHED_OTHER, 0))
+            for tid in _thread_ids():
+                policy, level = saved.get(tid, default)
+                try:
+                    os.sched_setscheduler(tid, policy, os.sched_param(level))
+                except OSError:   # the thread ended meanwhile
+                    pass
+
+
+def _policies() -> dict[int, tuple[int, int]]:
+    """Each thread's scheduling policy and priority."""
+    out = {}
+    for tid in _thread_ids():
+        try:
+            out[tid] = (os.sched_getscheduler(tid), os.sched_getparam(tid).sched_priority)
+        except OSError:
+            continue
+    return out
 
 
 def _thread_ids() -> list[int]:

@@ -116,3 +116,40 @@ def test_a_refusal_part_way_puts_the_changed_threads_back() -> None:
                          check=True, timeout=60).stdout.splitlines()
     assert 'Operation not permitted' in out[0] and 'running on the default scheduler' in out[0]
     assert out[1] == 'True'
+
+
+SCOPE = textwrap.dedent('''
+    import json, os, threading
+    from pantilt_runtime import realtime
+    stop = threading.Event()
+    def policy(tid):
+        try:
+            return os.sched_getscheduler(tid)
+        except ProcessLookupError:   # a thread that has just ended
+            return None
+    def policies():
+        return sorted({policy(int(t)) for t in os.listdir('/proc/self/task')} - {None})
+    threading.Thread(target=stop.wait, daemon=True).start()
+    before = policies()
+    with realtime.sched_fifo_while(9) as reason:
+        inside = policies()
+        # a thread started inside, still running at the exit
+        threading.Thread(target=stop.wait, daemon=True).start()
+        started_inside = policies()
+    after = policies()
+    stop.set()
+    print(json.dumps({'reason': reason, 'before': before, 'inside': inside, 'started_inside': started_inside,
+                      'after': after, 'fifo': os.SCHED_FIFO}))
+''')
+
+
+def test_sched_fifo_while_puts_every_thread_back_as_it_was() -> None:
+    out = json.loads(subprocess.run([sys.executable, '-c', SCOPE], capture_output=True, text=True,
+                                    check=True, timeout=60).stdout)
+    fifo = out['fifo']
+    assert fifo not in out['before']
+    if out['reason'] is None:                         # permitted
+        assert out['inside'] == [fifo] and out['started_inside'] == [fifo]
+    else:
+        assert 'CAP_SYS_NICE' in out['reason'] and fifo not in out['inside']
+    assert out['after'] == out['before']              # the thread started inside too

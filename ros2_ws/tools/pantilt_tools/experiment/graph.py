@@ -13,6 +13,7 @@ the run has clearly diverged) it stops the graph. The record is scored by the sa
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 import os
@@ -60,6 +61,8 @@ CLOCK_PERIOD_S = 0.1
 #: Wall-clock limits: node start-up (discovery) and the longest stall of sim time.
 STARTUP_TIMEOUT_S = 30.0
 STALL_TIMEOUT_S = 20.0
+#: How much of the end of the run the ground truth may lack once the graph has run it (sim time), s.
+RECORD_END_TOLERANCE_S = 0.1
 
 
 class GraphRunError(RuntimeError):
@@ -235,7 +238,8 @@ class _Recorder:
         self.measured: list[tuple[float, float]] = []
         self.commands: list[tuple[float, float, float]] = []
         self.estimates: dict[str, list[tuple[float, float, float]]] = {name: [] for name in ESTIMATES}
-        self.sim_time = 0.0
+        self.sim_time = 0.0     # the latest /clock, s
+        self.truth_time = 0.0   # the latest ground truth's stamp, s
         self.malformed = 0
         self._index: tuple[int, int, int, int] | None = None
         reliable = QoSProfile(
@@ -276,8 +280,10 @@ class _Recorder:
         if len(msg.position) <= max(i):
             self.malformed += 1
             return
-        self.truth_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.truth_t.append(t)
         self.truth.append(tuple(msg.position[k] for k in i))
+        self.truth_time = max(self.truth_time, t)
 
     def _on_angles(self, msg: Any) -> None:
         self.frame_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -496,6 +502,7 @@ def run_graph(
     import rclpy
     from pantilt_runtime.allocator import keep_large_buffers
     from pantilt_runtime.executor import LowLatencyExecutor
+    from pantilt_runtime.realtime import sched_fifo_while
     from rclpy.signals import SignalHandlerOptions
     from std_srvs.srv import SetBool
 
@@ -523,7 +530,7 @@ def run_graph(
         loop_start, loop_wall = start_wall, 0.0
         try:
             launch = Launch(nodes, domain_id=domain_id, stdout=io.StringIO(), handle_signals=False)
-            with launch:
+            with launch, contextlib.ExitStack() as scope:
                 recorder = _Recorder(context, scenario.camera.image_sign)
                 node = recorder.node
                 keep_large_buffers()
@@ -532,6 +539,8 @@ def run_graph(
                 moving = any(n.label == 'disturbance' for n in nodes)
                 names = {'hardware', 'tracker', 'controller'} | ({'disturbance'} if moving else set())
                 _wait_for_nodes(node, executor, names, launch, time.monotonic() + STARTUP_TIMEOUT_S)
+                # the nodes are up: this process records them at their priority, or it falls behind
+                scope.enter_context(sched_fifo_while(thread_priority))
                 enable = node.create_client(SetBool, '/controller/enable')
                 if not enable.wait_for_service(timeout_sec=STARTUP_TIMEOUT_S):
                     raise GraphRunError('controller: ~/enable service not available')
@@ -579,9 +588,17 @@ def run_graph(
                     if response is not None and not response.success:
                         raise GraphRunError(f'controller refused ~/enable: {response.message}')
                 loop_wall = time.perf_counter() - loop_start
-                # drain what is in flight
+                # drain what is in flight; the ground truth must reach the end of the run, or the scores
+                # would be taken over a shorter window than the scenario's
+                deadline = time.monotonic() + STALL_TIMEOUT_S
+                while (not diverged and recorder.truth_time < total - RECORD_END_TOLERANCE_S
+                       and time.monotonic() < deadline and launch.wait(0) is None):
+                    executor.spin_once(timeout_sec=0.05)
                 for _ in range(20):
                     executor.spin_once(timeout_sec=0.01)
+                if not diverged and recorder.truth_time < total - RECORD_END_TOLERANCE_S:
+                    raise GraphRunError(f'the recorder got the ground truth up to '
+                                        f'{recorder.truth_time:.2f} s of the run\'s {total:g} s')
                 if bag is not None:
                     bag.stop()
                     bag = None
