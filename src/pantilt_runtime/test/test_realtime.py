@@ -57,17 +57,21 @@ def test_the_parameter_is_read_only_ranged_and_the_highest_wins(context) -> None
             node.destroy_node()
 
 
-CHILD = textwrap.dedent('''
+# the child programs' common start: imports, and a thread's policy (None once it has ended)
+PRELUDE = textwrap.dedent('''
     import json, os, threading
     from pantilt_runtime import realtime
-    started = threading.Event(); stop = threading.Event()
-    def idle():
-        started.set(); stop.wait()
     def policy(tid):
         try:
             return os.sched_getscheduler(tid)
         except ProcessLookupError:   # a thread that has just ended
             return None
+''')
+
+CHILD = PRELUDE + textwrap.dedent('''
+    started = threading.Event(); stop = threading.Event()
+    def idle():
+        started.set(); stop.wait()
     before = threading.Thread(target=idle, daemon=True); before.start(); started.wait()
     reason = realtime.configure_sched_fifo(7)
     later = []
@@ -118,15 +122,8 @@ def test_a_refusal_part_way_puts_the_changed_threads_back() -> None:
     assert out[1] == 'True'
 
 
-SCOPE = textwrap.dedent('''
-    import json, os, threading
-    from pantilt_runtime import realtime
+SCOPE = PRELUDE + textwrap.dedent('''
     stop = threading.Event()
-    def policy(tid):
-        try:
-            return os.sched_getscheduler(tid)
-        except ProcessLookupError:   # a thread that has just ended
-            return None
     def policies():
         return sorted({policy(int(t)) for t in os.listdir('/proc/self/task')} - {None})
     threading.Thread(target=stop.wait, daemon=True).start()
