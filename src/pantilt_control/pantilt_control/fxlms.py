@@ -43,10 +43,38 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import get_lapack_funcs
 
 from pantilt_control.inner_loop import InnerLoopParameters, InnerPositionLoop
 from pantilt_control.sysid import ArxModel
+
+# LAPACK's Cholesky factorisation and solve in double precision, called directly: what
+# scipy.linalg.cho_factor / cho_solve(check_finite=False) call, without their argument handling (about
+# 40 µs a call, twice per axis and frame in the Newton variant)
+_POTRF, _POTRS = get_lapack_funcs(('potrf', 'potrs'), (np.zeros((1, 1)),))
+
+
+def _cho_factor(a: np.ndarray) -> tuple[np.ndarray, bool]:
+    """The upper Cholesky factor of the symmetric positive definite ``a`` (as ``cho_factor``: (c, False)).
+
+    Raises:
+        np.linalg.LinAlgError: ``a`` is not positive definite.
+    """
+    c, info = _POTRF(a, lower=0, clean=0, overwrite_a=0)
+    if info > 0:
+        raise np.linalg.LinAlgError(f'{info}-th leading minor of the array is not positive definite')
+    if info < 0:
+        raise ValueError(f'LAPACK reported an illegal value in {-info}-th argument of potrf')
+    return c, False
+
+
+def _cho_solve(factor: tuple[np.ndarray, bool], b: np.ndarray) -> np.ndarray:
+    """The solution x of a·x = b, from ``factor`` = :func:`_cho_factor` (a)."""
+    c, lower = factor
+    x, info = _POTRS(c, b, lower=lower, overwrite_b=0)
+    if info != 0:
+        raise ValueError(f'LAPACK reported an illegal value in {-info}-th argument of potrs')
+    return x
 
 N_AXES = 2
 ALGORITHMS = ('lms', 'nlms', 'newton')
@@ -265,6 +293,7 @@ class FeedbackAvc:
     def reset(self) -> None:
         """Zero weights, histories and flags; the inner loop holds zero until the first frame."""
         self._axes = [_Axis(self.params, m, self.tap_spacing) for m in self.models]
+        self._identity = np.eye(self.params.taps)   # δI of the Newton variant's R̂ + δI
         self.inner.reset()
         self._last_t: float | None = None
         self.rate_mismatch_count = 0
@@ -374,14 +403,14 @@ class FeedbackAvc:
             if p.algorithm == 'nlms':
                 gradient = xbar_taps / (p.regularisation + float(xbar_taps @ xbar_taps))
             elif p.algorithm == 'newton':
-                gradient = cho_solve(ax.r_factor, xbar_taps, check_finite=False)
+                gradient = _cho_solve(ax.r_factor, xbar_taps)
             else:
                 gradient = xbar_taps
             ax.w *= 1.0 - p.leakage / ax.spacing
             ax.w -= (p.step_size / ax.spacing) * e * gradient   # eq. 26, the sign that descends e² (above)
-        if not ax.diverged and float(np.linalg.norm(ax.w)) > p.divergence_weight_norm:
-            self._declare_divergence(
-                ax, f'weight norm {np.linalg.norm(ax.w):.3g} > {p.divergence_weight_norm:g}')
+        norm = math.sqrt(float(ax.w @ ax.w))   # np.linalg.norm's own arithmetic for a 1-D array
+        if not ax.diverged and norm > p.divergence_weight_norm:
+            self._declare_divergence(ax, f'weight norm {norm:.3g} > {p.divergence_weight_norm:g}')
         raw = float(ax.w @ ax.x[::ax.spacing])
         lim = p.command_limit_rad
         u = min(max(raw, -lim), lim)
@@ -405,10 +434,10 @@ class FeedbackAvc:
         if ax.r_count % ax.spacing == 0 or ax.r_count == 1:
             delta = p.newton_regularisation * float(np.trace(ax.r_hat)) / p.taps + p.regularisation
             try:
-                ax.r_factor = cho_factor(ax.r_hat + delta * np.eye(p.taps), check_finite=False)
+                ax.r_factor = _cho_factor(ax.r_hat + delta * self._identity)
             except np.linalg.LinAlgError:   # rounding made R̂ + δI indefinite (a tiny β): regularise more
                 delta = float(np.trace(ax.r_hat)) / p.taps + p.regularisation
-                ax.r_factor = cho_factor(ax.r_hat + delta * np.eye(p.taps), check_finite=False)
+                ax.r_factor = _cho_factor(ax.r_hat + delta * self._identity)
 
     def _watch_error(self, ax: _Axis, e: float) -> None:
         p = self.params

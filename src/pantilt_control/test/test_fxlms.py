@@ -265,3 +265,21 @@ def test_off_harmonic_disturbance_through_the_harness(preset: str, yaw_db_at_lea
     yaw, pitch = result.score.axes['yaw'], result.score.axes['pitch']
     assert yaw_db_at_least < yaw.attenuation_db < yaw_db_below, yaw.attenuation_db
     assert pitch.attenuation_db > 40.0, pitch.attenuation_db
+
+
+def test_direct_cholesky_is_scipys_bit_for_bit_and_refuses_an_indefinite_matrix():
+    from scipy.linalg import cho_factor, cho_solve
+
+    from pantilt_control.fxlms import _cho_factor, _cho_solve
+
+    rng = np.random.default_rng(3)
+    for n in (1, 4, 12):
+        a = rng.normal(size=(n, n))
+        spd = a @ a.T + 1e-3 * np.eye(n)
+        b = rng.normal(size=2 * n)[::2]   # a strided view, as the Newton variant's tap vector
+        ours, theirs = _cho_factor(spd), cho_factor(spd, check_finite=False)
+        assert ours[1] == theirs[1] and np.array_equal(np.triu(ours[0]), np.triu(theirs[0]))
+        assert np.array_equal(_cho_solve(ours, b), cho_solve(theirs, b, check_finite=False))
+        assert np.allclose(spd @ _cho_solve(ours, b), b)
+    with pytest.raises(np.linalg.LinAlgError, match='not positive definite'):
+        _cho_factor(np.array([[1.0, 2.0], [2.0, 1.0]]))
