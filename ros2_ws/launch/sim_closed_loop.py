@@ -22,10 +22,12 @@ from pathlib import Path
 from pantilt_tools.launch import Launch, Node, launch_main
 from pantilt_tools.launch.graph import (
     CONTROLLERS,
+    RIG_PRIORITY_BELOW,
     controller_node,
     disturbance_node,
     hardware_node,
     resolve_preset,
+    rig_priority,
     tracker_node,
 )
 
@@ -55,9 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--duration', type=float, default=0.0, metavar='S',
                        help='stop after S s of wall time (default 0: run until Ctrl-C)')
     group.add_argument('--thread-priority', type=int, default=DEFAULT_THREAD_PRIORITY, metavar='N',
-                       help='SCHED_FIFO priority of every node process, 1-99, or 0 for the default '
-                            f'scheduler (default {DEFAULT_THREAD_PRIORITY}; a node that may not use it warns '
-                            'and runs on)')
+                       help='SCHED_FIFO priority of the node processes, 1-99, or 0 for the default '
+                            f'scheduler (default {DEFAULT_THREAD_PRIORITY}; the disturbance node, the test '
+                            f'rig, runs {RIG_PRIORITY_BELOW} below; a node that may not use it warns and '
+                            'runs on)')
     group.add_argument('--monitor', action='store_true',
                        help='print once a second the rates of images, angles, commands and the latest values')
 
@@ -76,7 +79,8 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
     ]
     if not args.no_disturbance:
         extra = [resolve_preset(p, 'disturbance') for p in args.preset] + list(args.disturbance_params)
-        nodes.append(disturbance_node(extra_params=extra, sim_time=sim_time, thread_priority=priority))
+        nodes.append(disturbance_node(extra_params=extra, sim_time=sim_time,
+                                      thread_priority=rig_priority(priority)))
     return nodes
 
 

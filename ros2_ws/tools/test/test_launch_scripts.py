@@ -80,3 +80,22 @@ def test_graph_nodes(workspace):
     assert controller_node(quiet=True).ros_arguments == ()
     with pytest.raises(LaunchError, match='controller'):
         controller_node(controller='pid', quiet=True)
+
+
+def test_the_disturbance_node_runs_a_tier_below_the_graph(tmp_path):
+    from pantilt_tools.experiment.graph import graph_nodes
+    from pantilt_tools.experiment.scenario import load_scenario
+    from pantilt_tools.launch.graph import RIG_PRIORITY_BELOW, rig_priority
+
+    assert rig_priority(0) == 0 and rig_priority(5) == 1 and rig_priority(50) == 50 - RIG_PRIORITY_BELOW
+    with pytest.raises(LaunchError, match=r'0\.\.99'):
+        rig_priority(100)
+    scenario = load_scenario(Path(__file__).resolve().parents[2] / 'scenarios' / 'demo.yaml')
+    for compose in (False, True):
+        nodes = graph_nodes(scenario, tmp_path, str(tmp_path / 'nodes.log'), live=True, compose=compose,
+                            thread_priority=50)
+        priorities = {n.label: [a for a in n.ros_arguments if a.startswith('thread_priority:=')]
+                      for n in nodes}
+        assert priorities.pop('disturbance') == [f'thread_priority:={50 - RIG_PRIORITY_BELOW}']
+        assert len(priorities) == (2 if compose else 3)
+        assert all(p == ['thread_priority:=50'] for p in priorities.values()), priorities

@@ -373,13 +373,14 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
         log: file the nodes' output is appended to.
         live: wall clock (no sim time, no lock-step) instead of the simulator owning time.
         compose: the tracker and the controller in one process (``vision_control_container``).
-        thread_priority: SCHED_FIFO priority of every node process (0: the default scheduler; None:
-            ``GRAPH_THREAD_PRIORITY``).
+        thread_priority: SCHED_FIFO priority of the node processes (0: the default scheduler; None:
+            ``GRAPH_THREAD_PRIORITY``); the disturbance node's is ``rig_priority`` of it.
     """
     from pantilt_tools.launch.graph import (
         controller_node,
         disturbance_node,
         hardware_node,
+        rig_priority,
         tracker_node,
         vision_control_container,
     )
@@ -419,7 +420,7 @@ def graph_nodes(scenario: Scenario, directory: Path, log: str, live: bool = Fals
         nodes[1:3] = [vision_control_container(nodes[1], nodes[2])]
     dist = disturbance_parameters(scenario, live=live)
     if dist is not None:
-        dn = disturbance_node(sim_time=sim, quiet=True, thread_priority=thread_priority)
+        dn = disturbance_node(sim_time=sim, quiet=True, thread_priority=rig_priority(thread_priority))
         nodes.append(
             replace(
                 dn, parameters=(*dn.parameters, _write_params(directory, 'disturbance', dist)), output=output

@@ -79,6 +79,21 @@ def _priority(thread_priority: int) -> list[str]:
     return ['-p', f'thread_priority:={thread_priority}'] if thread_priority else []
 
 
+#: How far below the graph's SCHED_FIFO priority the disturbance node runs (docs/latency.md § 16).
+RIG_PRIORITY_BELOW = 10
+
+
+def rig_priority(thread_priority: int) -> int:
+    """The disturbance node's priority in a graph whose other nodes run at ``thread_priority``.
+
+    The Stewart platform is the test rig, not part of the pan/tilt system: its 100 Hz ticks (1–1.6 ms of
+    work each here) must not hold up the image → command path when they coincide with a frame. 0 stays 0
+    (the default scheduler); the result is at least 1.
+    """
+    _priority(thread_priority)   # the range check
+    return max(1, thread_priority - RIG_PRIORITY_BELOW) if thread_priority else 0
+
+
 def disturbance_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = False,
                      required: bool = True, quiet: bool = False, thread_priority: int = 0) -> Node:
     """The Stewart base-disturbance generator (``stewart_disturbance disturbance``)."""
