@@ -41,7 +41,8 @@ def _parser() -> argparse.ArgumentParser:
                      help='with --graph: the tracker and the controller in one process (docs/latency.md)')
     exp.add_argument('--thread-priority', type=int, metavar='N',
                      help='with --graph: SCHED_FIFO priority of the node processes, 1-99, or 0 for the '
-                          'default scheduler (default 50; a node that may not use it warns and runs on)')
+                          'default scheduler (default 50; the disturbance node runs 10 below; a node that '
+                          'may not use it warns and runs on)')
 
     tab = sub.add_parser(
         'tables',

@@ -166,7 +166,8 @@ def bench_graph_lockstep(quick: bool, compose: bool = False, thread_priority: in
     """Real-time factor of the graph in lock-step on the paper's two-axis 0.6 Hz case (ASC).
 
     ``compose``: the tracker and the controller in one process (the vision/control container);
-    ``thread_priority``: SCHED_FIFO priority of every node process (None: ``GRAPH_THREAD_PRIORITY``).
+    ``thread_priority``: SCHED_FIFO priority of the node processes (None: ``GRAPH_THREAD_PRIORITY``; the
+    disturbance node 10 below).
     """
     from dataclasses import replace
 
@@ -214,8 +215,8 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = False,
     """Live graph on the wall clock: image publication → effort command latency, and the nodes' RSS.
 
     ``compose``: the tracker and the controller in one process (the vision/control container).
-    ``thread_priority``: SCHED_FIFO priority of every node process (None: ``GRAPH_THREAD_PRIORITY``; 0:
-    the default scheduler).
+    ``thread_priority``: SCHED_FIFO priority of the node processes (None: ``GRAPH_THREAD_PRIORITY``; 0:
+    the default scheduler); the disturbance node's is ``rig_priority`` of it (``graph_nodes``).
 
     ``latency_ms`` is the bar's figure: per image, from the hardware node's call to publish it to the
     return of the controller's publish of the effort command that answers it, both read on the host's

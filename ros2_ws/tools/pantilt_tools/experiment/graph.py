@@ -358,8 +358,9 @@ def _write_params(directory: Path, name: str, values: Mapping[str, Any]) -> Path
     return path
 
 
-#: SCHED_FIFO priority of every node process in graph runs, live and lock-step (``thread_priority``, as
-#: ros2_control's default; docs/latency.md). Where it is not permitted the nodes warn and run on.
+#: SCHED_FIFO priority of the node processes in graph runs, live and lock-step (``thread_priority``, as
+#: ros2_control's default; docs/latency.md; the disturbance node's is ``rig_priority`` of it). Where it is
+#: not permitted the nodes warn and run on.
 GRAPH_THREAD_PRIORITY = 50
 
 
@@ -494,8 +495,8 @@ def run_graph(
         log_dir: keep the nodes' output in ``log_dir/nodes.log`` (default: a temporary file, shown on
             failure).
         compose: the tracker and the controller in one process (docs/latency.md).
-        thread_priority: SCHED_FIFO priority of every node process (0: the default scheduler;
-            ``docs/latency.md``).
+        thread_priority: SCHED_FIFO priority of the node processes (0: the default scheduler;
+            ``docs/latency.md``; the disturbance node's is ``rig_priority`` of it).
 
     Raises:
         GraphRunError: the graph failed (the message carries the tail of the nodes' log).
