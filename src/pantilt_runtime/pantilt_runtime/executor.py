@@ -17,7 +17,9 @@ path:
   ``EVENT_PERIOD_S`` (0.1 s), not in every one: a spin that blocks returns at least that often when a
   node has them, and an event's callback runs at most that late;
 - plain callbacks are called directly; coroutine callbacks, waitables' ``execute`` and futures' done
-  callbacks run as rclpy ``Task`` objects, resumed on later spins as ``SingleThreadedExecutor`` does.
+  callbacks run as rclpy ``Task`` objects, resumed on later spins as ``SingleThreadedExecutor`` does;
+- :meth:`~LowLatencyExecutor.call_soon` queues a call to run right after the callback running now,
+  before the executor waits again (``pantilt_runtime.intra`` hands messages over this way).
 
 Callback groups have nothing to arbitrate in one thread and are not consulted. Entities are to be created
 and destroyed from the spinning thread, or while it does not spin (as in rclpy's examples); one destroyed
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any
 
@@ -116,6 +119,24 @@ class LowLatencyExecutor(Executor):
     def __init__(self, *, context: Context | None = None) -> None:
         super().__init__(context=context)
         self._plan: _Plan | None = None
+        self._soon: deque[tuple[Callable[..., Any], tuple[Any, ...]]] = deque()
+        self._dispatching = False
+
+    def call_soon(self, callback: Callable[..., Any], *args: Any) -> None:
+        """Run ``callback(*args)`` in the spinning thread once the callback running now returns.
+
+        Called outside a callback (or from another thread), it wakes a wait in progress and runs at the
+        start of the next spin. Calls queued by queued calls run in the same turn, in order.
+        """
+        self._soon.append((callback, args))
+        if not self._dispatching and self._guard is not None:
+            self._guard.trigger()
+
+    def _run_soon(self) -> None:
+        soon = self._soon
+        while soon:
+            callback, args = soon.popleft()
+            callback(*args)
 
     # -- keeping the plan current ---------------------------------------------------------------------
     def wake(self) -> None:
@@ -148,6 +169,9 @@ class LowLatencyExecutor(Executor):
         self._run_tasks()  # tasks resumed on every spin, as rclpy's executors do
         if self._is_shutdown or done():
             return
+        if self._soon:     # queued from outside a callback: that is this spin's work
+            self._run_soon()
+            return
         if not self._context.ok():
             raise ExternalShutdownException()
         plan = self._plan
@@ -175,7 +199,12 @@ class LowLatencyExecutor(Executor):
                 return
             if not self._context.ok():
                 raise ExternalShutdownException()
-            self._dispatch(plan, events)
+            self._dispatching = True
+            try:
+                self._dispatch(plan, events)
+                self._run_soon()
+            finally:
+                self._dispatching = False
         self._run_tasks()
 
     def _fill(self, plan: _Plan, events: bool = True) -> bool:
@@ -207,7 +236,10 @@ class LowLatencyExecutor(Executor):
         if plan.coroutine.get(id(entity)):
             self.create_task(entity.callback, *args)
             return None
-        return entity.callback(*args)
+        result = entity.callback(*args)
+        if self._soon:
+            self._run_soon()
+        return result
 
     def _ready(self, plan: _Plan, kind: str) -> Iterator[Any]:
         """The entities of ``kind`` the wait found ready, in wait-set order, while ``plan`` is current."""
