@@ -34,7 +34,9 @@ def test_a_node_rename_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         parse(['container', *NODES, '--ros-args', '-r', '__node:=x'])
     assert exc.value.code == 2 and 'every node of the process' in capsys.readouterr().err
-    assert [c.__name__ for c in parse(['container', *NODES])] == ['TrackerNode', 'ControllerNode']
+    classes, intra = parse(['container', *NODES])
+    assert [c.__name__ for c in classes] == ['TrackerNode', 'ControllerNode'] and intra
+    assert parse(['container', *NODES, '--no-intra-process'])[1] is False
 
 
 @pytest.mark.graph

@@ -90,8 +90,8 @@ def spin_until(executor, condition, limit_s: float) -> bool:
     return condition()
 
 
-def run_loop(executor, heard, domain, *args, frames: int = FRAMES,
-             wait_for_torque: bool = True) -> tuple[LaunchedScript, int]:
+def run_loop(executor, heard, domain, *args, frames: int = FRAMES, wait_for_torque: bool = True,
+             processes: set[str] = NODES) -> tuple[LaunchedScript, int]:
     launched = LaunchedScript(SCRIPT, '--domain-id', str(domain), *args, stop_timeout_s=60.0)
     try:
         enough = spin_until(executor, lambda: launched.proc.poll() is not None or (all(
@@ -100,7 +100,7 @@ def run_loop(executor, heard, domain, *args, frames: int = FRAMES,
         counts = {k: len(v) for k, v in heard.items()}
         assert enough and launched.proc.poll() is None, f'{counts}\n{launched.text}'
         pids = launched.pids()
-        assert set(pids) == NODES, launched.text
+        assert set(pids) == processes, launched.text
     finally:
         code = launched.stop()
     assert code == 0, launched.text
@@ -133,6 +133,17 @@ def test_closed_loop_runs_live(listener, domain):
     executor, heard = listener
     run_loop(executor, heard, domain, '--controller', 'asc', '--preset', 'both-0.6')
     check_flow(heard)
+
+
+def test_closed_loop_runs_live_with_the_tracker_and_controller_composed(listener, domain):
+    executor, heard = listener
+    launched, _ = run_loop(executor, heard, domain, '--controller', 'asc', '--preset', 'both-0.6',
+                           '--compose', processes={'hardware', 'container', 'disturbance'})
+    check_flow(heard)
+    # the container handed the tracker's found flag and angles to the controller in the process
+    routes = next(line for line in launched.lines if 'intra-process:' in line)
+    assert '/vision/target_angles: /tracker -> /controller' in routes, routes
+    assert '/vision/target_found: /tracker -> /controller' in routes, routes
 
 
 @pytest.mark.parametrize('controller', ['asc', 'avc'])

@@ -52,3 +52,21 @@ def test_graph_and_in_process_agree_within_1_db(make):
         assert axis.attenuation_db > 20.0, name  # a comparison of two working loops, not of two failures
         compared += 1
     assert compared >= 1
+
+
+def test_the_composed_graph_hands_each_frame_over_once_and_scores_the_same():
+    """The tracker and the controller in one process, angles handed over in it (``pantilt_runtime.intra``):
+    every frame reaches the controller once (a second copy would count as out of order) and the demo
+    scores as in-process."""
+    scenario = _demo_asc()
+    in_process = run_in_process(scenario)
+    graph = run_graph(scenario, compose=True)
+    assert not graph.score.diverged and graph.score.end_s >= scenario.phases.total_s - 0.05
+    law = graph.diagnostics['controller: control law']
+    assert law['out_of_order_angles'] == '0' and law['dropped_angles'] == '0', law
+    frames = len(graph.record.frame_t)
+    # the last /diagnostics (1 Hz) is up to a second (10 frames) older than the record's end
+    assert frames - 15 <= int(law['images']) <= frames, (law['images'], frames)
+    for name, axis in in_process.score.axes.items():
+        if axis.excited:
+            assert graph.score.axes[name].attenuation_db == pytest.approx(axis.attenuation_db, abs=1.0), name

@@ -8,6 +8,7 @@ presets and files given here, then -p NODE:NAME:=VALUE overrides.
 
   python ros2_ws/launch/sim_closed_loop.py --isolated --controller asc --preset yaw-0.6 --monitor
   python ros2_ws/launch/sim_closed_loop.py --sim-time --lockstep --controller avc --duration 30
+  python ros2_ws/launch/sim_closed_loop.py --compose --monitor    # tracker + controller in one process
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from pantilt_tools.launch.graph import (
     resolve_preset,
     rig_priority,
     tracker_node,
+    vision_control_container,
 )
 
 MONITOR_PERIOD_S = 1.0
@@ -61,12 +63,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             f'scheduler (default {DEFAULT_THREAD_PRIORITY}; the disturbance node, the test '
                             f'rig, runs {RIG_PRIORITY_BELOW} below; a node that may not use it warns and '
                             'runs on)')
+    group.add_argument('--compose', action='store_true',
+                       help='the tracker and the controller in one process (pantilt_runtime container), '
+                            'the angles handed over in it: one hop fewer from image to command '
+                            '(docs/latency.md § 17)')
     group.add_argument('--monitor', action='store_true',
                        help='print once a second the rates of images, angles, commands and the latest values')
 
 
 def build_nodes(args: argparse.Namespace) -> list[Node]:
-    """The four nodes of the loop, each required (the loop ends when one dies)."""
+    """The four nodes of the loop (three processes with ``--compose``), each required."""
     sim_time = args.sim_time or args.lockstep
     priority = args.thread_priority
     nodes = [
@@ -77,6 +83,8 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
                         extra_params=[resolve_preset(p, 'controller') for p in args.controller_preset]
                         + list(args.controller_params), thread_priority=priority),
     ]
+    if args.compose:
+        nodes[1:3] = [vision_control_container(nodes[1], nodes[2])]
     if not args.no_disturbance:
         extra = [resolve_preset(p, 'disturbance') for p in args.preset] + list(args.disturbance_params)
         nodes.append(disturbance_node(extra_params=extra, sim_time=sim_time,

@@ -1,10 +1,11 @@
 r"""``ros2 run pantilt_runtime container --node MODULE:CLASS ...``: several nodes in one process.
 
-The rclpy counterpart of an rclcpp component container: the nodes keep their names, parameters and topics
-(the messages between them still go through DDS, which delivers within the process without the shared-
-memory transport or a process wake-up), and all of them spin on one ``LowLatencyExecutor``. Putting the
-tracker and the controller together takes one cross-process hop and one process off the
-image → command path (``docs/latency.md``)::
+The rclpy counterpart of an rclcpp component container: the nodes keep their names, parameters and topics,
+and all of them spin on one ``LowLatencyExecutor``. A raw message from one of them to another is handed
+over in the process, right after the callback that published it (``pantilt_runtime.intra``, as rclcpp's
+intra-process communication; ``--no-intra-process``: through DDS only); every message still goes to
+DDS for the rest of the graph. Putting the tracker and the controller together takes one cross-process
+hop and one process off the image → command path (``docs/latency.md`` §§ 6, 17)::
 
     ros2 run pantilt_runtime container \
         --node pantilt_vision.tracker_node:TrackerNode \
@@ -50,8 +51,8 @@ def node_class(spec: str) -> type[Node]:
     return cls
 
 
-def parse(argv: Sequence[str]) -> list[type[Node]]:
-    """The node classes named on the command line (ROS arguments removed first).
+def parse(argv: Sequence[str]) -> tuple[list[type[Node]], bool]:
+    """The node classes named on the command line (ROS arguments removed first), and intra-process on.
 
     Raises:
         SystemExit: bad arguments (argparse's exit 2 with usage), or a node rename in the ROS arguments.
@@ -61,13 +62,16 @@ def parse(argv: Sequence[str]) -> list[type[Node]]:
                                       'executor.')
     parser.add_argument('--node', action='append', required=True, metavar='MODULE:CLASS',
                         help='a node class to construct (repeat for each node, in construction order)')
+    parser.add_argument('--no-intra-process', action='store_true',
+                        help='messages between the nodes through DDS only (default: handed over in the '
+                             'process as well, the DDS copy dropped)')
     ros_args = list(argv[argv.index('--ros-args'):]) if '--ros-args' in argv else []
     if any(a.startswith('__node:=') or a.startswith('__name:=') for a in ros_args):
         parser.error('a node rename (__node:=) would apply to every node of the process; remap topics '
                      'instead')
     args = parser.parse_args(remove_ros_args(list(argv))[1:])
     try:
-        return [node_class(spec) for spec in args.node]
+        return [node_class(spec) for spec in args.node], not args.no_intra_process
     except ValueError as exc:
         parser.error(str(exc))
     raise AssertionError('unreachable')
@@ -77,12 +81,13 @@ def main(args: list[str] | None = None) -> int:
     """Construct the ``--node`` classes in order and spin them together until shutdown."""
     argv = list(sys.argv if args is None else ['container', *args])
     try:
-        classes = parse(argv)          # imports the nodes' modules: seconds on a loaded machine
+        classes, intra = parse(argv)   # imports the nodes' modules: seconds on a loaded machine
     except KeyboardInterrupt:
         return 0                       # Ctrl-C while importing: a clean stop, as during construction
 
     return run_node(lambda: [cls() for cls in classes], argv, name='container',
-                    what='cannot start', config_errors=(ValueError, ParameterException))
+                    what='cannot start', config_errors=(ValueError, ParameterException),
+                    intra_process=intra)
 
 
 if __name__ == '__main__':

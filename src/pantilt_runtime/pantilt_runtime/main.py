@@ -11,6 +11,7 @@ from rclpy.node import Node
 
 from pantilt_runtime.allocator import keep_large_buffers
 from pantilt_runtime.executor import LowLatencyExecutor
+from pantilt_runtime.intra import IntraProcess
 from pantilt_runtime.realtime import configure_sched_fifo, process_thread_priority
 
 __all__ = ['run_node']
@@ -18,7 +19,7 @@ __all__ = ['run_node']
 
 def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None = None, *, name: str,
              config_errors: tuple[type[BaseException], ...] = (ValueError,),
-             what: str = 'invalid parameters') -> int:
+             what: str = 'invalid parameters', intra_process: bool = False) -> int:
     """Run the node (or nodes, all on one executor) ``build()`` makes until shutdown; the exit code.
 
     Args:
@@ -28,6 +29,8 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         name: logger name for a refusal at start.
         config_errors: exceptions meaning "refused at start": logged as ``{what}: {reason}``, exit 1.
         what: how the refusal is worded in the log.
+        intra_process: hand raw messages between the nodes over in the process
+            (``pantilt_runtime.intra``), the routes logged once at start.
 
     The process's threads go under SCHED_FIFO when a node's ``thread_priority`` parameter asks for it (the
     highest of the nodes'; ``pantilt_runtime.realtime``), with a warning when that is not permitted.
@@ -50,6 +53,9 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         executor = LowLatencyExecutor()
         for node in nodes:
             executor.add_node(node)
+        if intra_process and nodes:
+            routes = IntraProcess(executor, nodes).describe()
+            nodes[0].get_logger().info('intra-process: ' + ('; '.join(routes.splitlines()) or 'no routes'))
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -316,13 +316,19 @@ def bench_live(seconds: float, compose: bool = False, round_trip: bool = False,
         finally:
             rclpy.try_shutdown(context=context)
         # the nodes have stopped (the launch is left), so their traces are written
-        traced = trace_stages(trace.read_traces(trace_dir), enabled_ns[0], WARMUP_FRAMES)
+        traces = trace.read_traces(trace_dir)
+        traced = trace_stages(traces, enabled_ns[0], WARMUP_FRAMES)
+        # which node's marks a run lacks, when it counts no frame (a trace file not written)
+        trace_files = sorted(p.stem.rsplit('-', 1)[0] for p in trace_dir.glob('*.csv'))
+        marks = {event: len(traces.get(event, {})) for event in TRACE_PATH}
     round_trip = _median_p99(np.asarray(latencies[WARMUP_FRAMES:]) * 1e3)
     return {
         'seconds': seconds,
         'composed': compose,
         'thread_priority': GRAPH_THREAD_PRIORITY if thread_priority is None else thread_priority,
         'frames': traced['frames'],
+        'trace_files': trace_files,
+        'trace_marks': marks,
         'acks_matched': round_trip['n'],
         'warmup_frames_left_out': WARMUP_FRAMES,
         'effort_commands': commands[0],
@@ -441,7 +447,7 @@ def markdown(results: dict[str, Any]) -> str:
                 f'after it {g["loop_real_time_factor"]:.2f})',
             )
     for key, layout in (('live', 'separate processes'),
-                        ('live_composed', 'tracker + controller in one process')):
+                        ('live_composed', 'tracker + controller in one process, angles handed over in it')):
         live = results.get(key, {})
         if live.get('latency_ms', {}).get('median') is not None:
             lat = live['latency_ms']

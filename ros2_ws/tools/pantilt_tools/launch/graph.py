@@ -150,14 +150,18 @@ VISION_CONTROL_CLASSES = ('pantilt_vision.tracker_node:TrackerNode',
                           'pantilt_control.controller_node:ControllerNode')
 
 
-def vision_control_container(tracker: Node, controller: Node) -> Node:
+def vision_control_container(tracker: Node, controller: Node, intra_process: bool = True) -> Node:
     """The tracker and the controller in one process (``pantilt_runtime container``), names kept.
 
-    One cross-process hop and one process fewer on the image → command path (docs/latency.md). Their
-    parameter files must be keyed by node name (``ros2_ws/config/*.yaml`` are), since every file reaches
-    both nodes; the ``-p`` arguments of both go to both (each node ignores the other's).
+    One cross-process hop and one process fewer on the image → command path (docs/latency.md); with
+    ``intra_process`` the tracker's found flag and angles are handed to the controller in the process
+    (``pantilt_runtime.intra``), without it they go through DDS only. Their parameter files must be keyed
+    by node name (``ros2_ws/config/*.yaml`` are), since every file reaches both nodes; the ``-p``
+    arguments of both go to both (each node ignores the other's).
     """
     arguments = [a for cls in VISION_CONTROL_CLASSES for a in ('--node', cls)]
+    if not intra_process:
+        arguments.append('--no-intra-process')
     pairs = list(zip(tracker.ros_arguments[::2], tracker.ros_arguments[1::2]))
     pairs += [p for p in zip(controller.ros_arguments[::2], controller.ros_arguments[1::2]) if p not in pairs]
     ros_arguments = [a for pair in pairs for a in pair]
