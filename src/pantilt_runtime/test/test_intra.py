@@ -24,14 +24,6 @@ BEST_EFFORT = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 @pytest.fixture
-def context() -> Iterator[Context]:
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture
 def pair(context: Context) -> Iterator[tuple[Node, Node, LowLatencyExecutor]]:
     sender, receiver = Node('intra_sender', context=context), Node('intra_receiver', context=context)
     executor = LowLatencyExecutor(context=context)

@@ -12,20 +12,11 @@ import sys
 import textwrap
 
 import pytest
-import rclpy
 from rclpy.exceptions import InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from pantilt_runtime import realtime
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def test_zero_does_nothing_and_out_of_range_is_refused() -> None:
