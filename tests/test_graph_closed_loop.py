@@ -7,6 +7,7 @@ SIGINT and every node process must be gone.
 
 import itertools
 import math
+import re
 import time
 from pathlib import Path
 
@@ -144,6 +145,11 @@ def test_closed_loop_runs_live_with_the_tracker_and_controller_composed(listener
     routes = next(line for line in launched.lines if 'intra-process:' in line)
     assert '/vision/target_angles: /tracker -> /controller' in routes, routes
     assert '/vision/target_found: /tracker -> /controller' in routes, routes
+    # and counted them at exit: every frame's angles handed over, none through DDS only
+    counts = next(line for line in launched.lines if 'intra-process, at exit:' in line)
+    angles = re.search(r'/vision/target_angles -> /controller: (\d+) handed over, \d+ copies dropped, '
+                       r'(\d+) through DDS only', counts)
+    assert angles and int(angles.group(1)) >= FRAMES and angles.group(2) == '0', counts
 
 
 @pytest.mark.parametrize('controller', ['asc', 'avc'])

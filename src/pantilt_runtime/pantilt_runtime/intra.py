@@ -162,6 +162,12 @@ class IntraProcess:
         """One line per route: topic, publishing nodes → subscribing node."""
         return '\n'.join(f'{r.topic}: {", ".join(r.publishers)} -> {r.subscriber}' for r in self.routes)
 
+    def summary(self) -> str:
+        """Each route's counts on one line: handed over, second copies dropped, through DDS only."""
+        return '; '.join(f'{r.topic} -> {r.subscriber}: {r.delivered_in_process} handed over, '
+                         f'{r.copies_dropped} copies dropped, {r.through_dds_only} through DDS only'
+                         for r in self.routes)
+
 
 def _feed(publisher: Publisher, routes: list[Route]) -> None:
     """Make ``publisher.publish`` of bytes also hand them to ``routes`` (after DDS has them)."""

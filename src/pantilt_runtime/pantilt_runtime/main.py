@@ -30,7 +30,7 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         config_errors: exceptions meaning "refused at start": logged as ``{what}: {reason}``, exit 1.
         what: how the refusal is worded in the log.
         intra_process: hand raw messages between the nodes over in the process
-            (``pantilt_runtime.intra``), the routes logged once at start.
+            (``pantilt_runtime.intra``), the routes logged at start and their counts at exit.
 
     The process's threads go under SCHED_FIFO when a node's ``thread_priority`` parameter asks for it (the
     highest of the nodes'; ``pantilt_runtime.realtime``), with a warning when that is not permitted.
@@ -43,6 +43,7 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
     rclpy.init(args=args)
     nodes: list[Node] = []
     executor = None
+    intra: IntraProcess | None = None
     code = 0
     try:
         built = build()
@@ -54,7 +55,8 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         for node in nodes:
             executor.add_node(node)
         if intra_process and nodes:
-            routes = IntraProcess(executor, nodes).describe()
+            intra = IntraProcess(executor, nodes)
+            routes = intra.describe()
             nodes[0].get_logger().info('intra-process: ' + ('; '.join(routes.splitlines()) or 'no routes'))
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -71,6 +73,8 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         if executor is not None:
             executor.shutdown()
+        if intra is not None and intra.routes:
+            nodes[0].get_logger().info('intra-process, at exit: ' + intra.summary())
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()

@@ -63,6 +63,8 @@ def test_each_message_arrives_once_before_its_dds_copy(pair) -> None:
     executor.spin_once(timeout_sec=0.2)
     assert got == [angles(i) for i in range(20)]
     assert (route.delivered_in_process, route.copies_dropped, route.through_dds_only) == (20, 20, 0)
+    assert intra.summary() == ('/intra/angles -> /intra_receiver: 20 handed over, 20 copies dropped, '
+                               '0 through DDS only')
 
 
 def test_a_callback_that_publishes_is_followed_at_once_by_the_receivers(pair) -> None:
