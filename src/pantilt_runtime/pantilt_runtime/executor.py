@@ -122,6 +122,12 @@ class LowLatencyExecutor(Executor):
         self._soon: deque[tuple[Callable[..., Any], tuple[Any, ...]]] = deque()
         self._dispatching = False
 
+    def __del__(self) -> None:
+        # rclpy's __del__ reads _sigint_gc, which a construction cut short (a SIGINT while the node's
+        # process starts) has not set: "Exception ignored ... AttributeError" and a traceback at a clean stop
+        if getattr(self, '_sigint_gc', None) is not None:
+            super().__del__()
+
     def call_soon(self, callback: Callable[..., Any], *args: Any) -> None:
         """Run ``callback(*args)`` in the spinning thread once the callback running now returns.
 

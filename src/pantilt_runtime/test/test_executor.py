@@ -208,3 +208,22 @@ def test_qos_events_are_served_though_not_in_every_wait(node: Node, executor: Lo
     executor.spin_once(timeout_sec=None)
     assert time.monotonic() - start < 10 * EVENT_PERIOD_S
 
+
+
+def test_a_construction_cut_short_by_sigint_leaves_no_traceback(context: Context, monkeypatch) -> None:
+    import gc
+    import sys
+
+    import rclpy.executors
+
+    unraisable: list[object] = []
+    monkeypatch.setattr(sys, 'unraisablehook', unraisable.append)
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rclpy.executors, 'SignalHandlerGuardCondition', interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        LowLatencyExecutor(context=context)
+    gc.collect()
+    assert unraisable == []
