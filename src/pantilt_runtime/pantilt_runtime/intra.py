@@ -141,8 +141,7 @@ class IntraProcess:
         self.routes: list[Route] = []
         subscriptions = [(node, s) for node in nodes for s in node.subscriptions
                          if s.raw and s._callback_type is Subscription.CallbackType.MessageOnly]
-        feeds: dict[int, list[Route]] = {}
-        publishers: dict[int, Publisher] = {}
+        feeds: dict[int, tuple[Publisher, list[Route]]] = {}   # by id(): a publisher and what it feeds
         for sub_node, sub in subscriptions:
             route = Route(sub.topic_name, sub_node.get_fully_qualified_name())
             for pub_node in nodes:
@@ -150,17 +149,16 @@ class IntraProcess:
                     if (pub.topic_name == sub.topic_name and pub.msg_type is sub.msg_type
                             and compatible(pub.qos_profile, sub.qos_profile)):
                         route.publishers.append(pub_node.get_fully_qualified_name())
-                        feeds.setdefault(id(pub), []).append(route)
-                        publishers[id(pub)] = pub
+                        feeds.setdefault(id(pub), (pub, []))[1].append(route)
             if route.publishers:
                 route.attach(sub, executor.call_soon)
                 self.routes.append(route)
-        for key, routes in feeds.items():
-            _feed(publishers[key], routes)
+        for pub, routes in feeds.values():
+            _feed(pub, routes)
 
     def describe(self) -> str:
-        """One line per route: topic, publishing nodes → subscribing node."""
-        return '\n'.join(f'{r.topic}: {", ".join(r.publishers)} -> {r.subscriber}' for r in self.routes)
+        """The routes on one line: topic, publishing nodes → subscribing node, each."""
+        return '; '.join(f'{r.topic}: {", ".join(r.publishers)} -> {r.subscriber}' for r in self.routes)
 
     def summary(self) -> str:
         """Each route's counts on one line: handed over, second copies dropped, through DDS only."""

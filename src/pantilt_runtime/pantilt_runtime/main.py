@@ -56,8 +56,7 @@ def run_node(build: Callable[[], Node | Sequence[Node]], args: list[str] | None 
             executor.add_node(node)
         if intra_process and nodes:
             intra = IntraProcess(executor, nodes)
-            routes = intra.describe()
-            nodes[0].get_logger().info('intra-process: ' + ('; '.join(routes.splitlines()) or 'no routes'))
+            nodes[0].get_logger().info('intra-process: ' + (intra.describe() or 'no routes'))
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
