@@ -12,7 +12,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-numpy</test_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>std_msgs</test_depend>
   <test_depend>std_srvs</test_depend>
   <test_depend>geometry_msgs</test_depend>

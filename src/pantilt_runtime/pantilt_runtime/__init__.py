@@ -1,1 +1,1 @@
-"""How the pantilt nodes run: the low-latency executor and the node main()."""
+"""How the pantilt nodes run (the low-latency executor, the node main()) and what every package shares."""
