@@ -68,6 +68,7 @@ class DeviceLoop(DriveLoop):
         clock: the clock of the watchdog and of the commands' arrival, s (the driver's sample clock).
         request_timeout_s: longest wait for the loop's thread to carry out a request, s.
         running: False once the process is shutting down.
+        torque_dither: dither the writes onto the driver's grid (see :class:`DriveLoop`).
     """
 
     #: Period of ``recover()`` calls while the driver is faulted, s.
@@ -75,9 +76,9 @@ class DeviceLoop(DriveLoop):
 
     def __init__(self, driver: PanTiltDriver, safety: SafetyLayer, rate_hz: float, outputs: LoopOutputs,
                  log: Log, clock: Callable[[], float] = time.time, request_timeout_s: float = 5.0,
-                 running: Callable[[], bool] = lambda: True) -> None:
+                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False) -> None:
         """Nothing started."""
-        super().__init__(driver, safety, log, running)
+        super().__init__(driver, safety, log, running, torque_dither=torque_dither)
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f'rate_hz: a positive rate expected, got {rate_hz!r}')
         self.period_s = 1.0 / rate_hz
@@ -170,7 +171,7 @@ class DeviceLoop(DriveLoop):
             'joint_state_rate_hz_measured': round(rate, 1), 'joint_states_published': self.samples,
             'stale_samples': self.stale_samples, 'cycle_overruns': self.overruns, 'faults': self.faults,
             'last_fault': self.last_fault or 'none', 'recover_attempts': self.recover_attempts,
-            'commands_written_at_once': self.commands_written_at_once}
+            'commands_written_at_once': self.commands_written_at_once, **self.dither_diagnostics()}
 
     def _call(self, name: str, action: Callable[[], None], undo: Callable[[], None] | None) -> None:
         thread = self._thread
@@ -213,6 +214,7 @@ class DeviceLoop(DriveLoop):
             self.safety.reset()
         self.driver.enable()
         with self.lock:
+            self._start_dither()
             self.active = True
         self._recovered_from = ''
 
@@ -286,7 +288,9 @@ class DeviceLoop(DriveLoop):
         with self.lock:
             if not self.active:
                 return
-            torque, _ = self.safety.output(self._clock(), self._last_position)
+            now = self._clock()
+            torque, _ = self.safety.output(now, self._last_position)
+            torque = self._dithered(now, torque, periodic=False)
         try:
             driver.write_torque(torque)
         except Exception as exc:
@@ -318,8 +322,11 @@ class DeviceLoop(DriveLoop):
             self.stale_samples += 1                  # the driver had no new sample (a failed read)
         self._last_position = sample.position
         with self.lock:
-            torque, watchdog = self.safety.output(self._clock(), sample.position)
+            now = self._clock()
+            torque, watchdog = self.safety.output(now, sample.position)
             active = self.active
+            if active:
+                torque = self._dithered(now, torque, periodic=True)
         if watchdog is WatchdogEvent.TRIPPED:
             self.log.warning(
                 f'watchdog: no command for {self.safety.limits.command_timeout_s} s, torque set to zero')

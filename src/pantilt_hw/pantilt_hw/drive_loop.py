@@ -3,9 +3,11 @@
 A drive loop runs a :class:`~pantilt_hw.drivers.base.PanTiltDriver` on its own thread at the driver's
 clock: it hands each joint sample out (:class:`LoopOutputs`), asks the safety layer for the torque at that
 instant (``safety.py``: validation, watchdog, torque clip, travel limits — the same for every backend) and
-writes it while the loop is *active*. The node only starts and stops it, switches it on and off
-(``enable``/``disable``, from the lifecycle callbacks), hands it the commands it receives (``submit``) and
-reports its ``diagnostics``. Two loops implement it:
+writes it while the loop is *active*, dithered onto the amplifiers' grid when ``torque_dither`` is on
+(:mod:`pantilt_hw.torque_dither`: each write is one code of the driver's ``torque_grid``, the codes
+averaging to the safety layer's torque over the time each is held). The node only starts and stops it,
+switches it on and off (``enable``/``disable``, from the lifecycle callbacks), hands it the commands it
+receives (``submit``) and reports its ``diagnostics``. Two loops implement it:
 
 - :class:`pantilt_hw.sim_loop.SimulationLoop` (backend ``sim``): steps the simulated rig from event to
   event and owns time;
@@ -21,8 +23,11 @@ from collections.abc import Callable, Sequence
 from enum import IntEnum
 from typing import Any, Protocol
 
+import numpy as np
+
 from pantilt_hw.drivers.base import JointSample, PanTiltDriver
 from pantilt_hw.safety import CommandCheck, SafetyLayer, SafetyLimits, WatchdogEvent
+from pantilt_hw.torque_dither import TorqueDither
 
 __all__ = ['DriveLoop', 'Health', 'Log', 'LoopOutputs', 'stamp_ns']
 
@@ -68,6 +73,8 @@ class DriveLoop(abc.ABC):
         safety: the safety layer the torque goes through.
         log: where the loop reports.
         running: False once the process is shutting down (then an exception in the loop is no error).
+        torque_dither: dither the writes onto the driver's ``torque_grid`` (from each enable on; a driver
+            without a grid is written as before).
 
     Attributes:
         lock: guards ``safety`` and ``active`` (and, for the simulation, the rig) between the node's
@@ -80,8 +87,10 @@ class DriveLoop(abc.ABC):
     JOIN_TIMEOUT_S = 5.0
 
     def __init__(self, driver: PanTiltDriver, safety: SafetyLayer, log: Log,
-                 running: Callable[[], bool] = lambda: True) -> None:
+                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False) -> None:
         """Nothing started."""
+        self.torque_dither = torque_dither
+        self._dither: TorqueDither | None = None
         self.driver = driver
         self.safety = safety
         self.log = log
@@ -145,6 +154,8 @@ class DriveLoop(abc.ABC):
         with self.lock:
             self.safety.limits = limits
             self.safety.watchdog.timeout_s = limits.command_timeout_s
+            if self._dither is not None:
+                self._dither.set_limit(limits.torque_limit)
             self._apply_driver_config(driver_config)
 
     def _apply_driver_config(self, driver_config: Any) -> None:  # noqa: B027 (a hook, optional)
@@ -163,7 +174,27 @@ class DriveLoop(abc.ABC):
     def diagnostics(self) -> dict[str, Any]:
         """The loop's key/values for ``/diagnostics`` (called about once per diagnostics period)."""
 
+    def dither_diagnostics(self) -> dict[str, Any]:
+        """``torque_dither``: off, on (with the grid's torque per code), or requested with no grid to use."""
+        dither = self._dither
+        if not self.torque_dither:
+            return {'torque_dither': 'off'}
+        if dither is None:
+            return {'torque_dither': 'on, no grid (continuous torque or not enabled yet)'}
+        lsb = ', '.join(f'{1e3 * v:.4g}' for v in dither.grid.lsb_nm)
+        return {'torque_dither': f'on, [{lsb}] mN·m per code'}
+
     # -- for the loops ------------------------------------------------------------------------------
+    def _start_dither(self) -> None:
+        """At enable (under ``lock``): a fresh dither on the driver's grid within the torque limit, if on."""
+        grid = self.driver.torque_grid if self.torque_dither else None
+        self._dither = None if grid is None else TorqueDither(grid, self.safety.limits.torque_limit)
+
+    def _dithered(self, now: float, torque: np.ndarray, periodic: bool) -> np.ndarray:
+        """The torque to write at ``now`` (s): the safety layer's ``torque`` itself, or its dithered code."""
+        dither = self._dither
+        return torque if dither is None else dither.output(now, torque, periodic)
+
     def _start_thread(self, name: str) -> None:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run_guarded, name=name, daemon=True)

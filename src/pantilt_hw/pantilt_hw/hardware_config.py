@@ -26,6 +26,10 @@ NODE_PARAMETERS: tuple[ParameterRow, ...] = (
     ('autostart', True, 'configure and activate at start', None, True),
     ('joint_state_rate_hz', 100.0, 'joint-state and ground-truth rate, Hz', (100.0, 2000.0), False),
     ('diagnostics_period_s', 1.0, '/diagnostics period (wall time), s', (0.1, 60.0), False),
+    ('torque_dither', False,
+     "write each torque as the code of the amplifiers' grid (servo current or D/A codes) that error feedback "
+     'picks, so that the codes average to the command (pantilt_hw.torque_dither); off: the nearest code',
+     None, True),
     # safety (pantilt_hw.safety.SafetyLimits)
     ('safety.torque_limit', Parameter.Type.DOUBLE_ARRAY,
      "torque limit [pan, tilt], N·m (unset = the backend's: sim the D/A full scale, dynamixel K_t × Current "
@@ -54,6 +58,7 @@ class HardwareConfig:
         backend: the backend's name.
         joint_state_rate_hz: joint-state rate, Hz.
         diagnostics_period_s: /diagnostics period (wall time), s.
+        torque_dither: dither the torque writes onto the amplifiers' grid (``pantilt_hw.torque_dither``).
         limits: the safety limits.
         driver: the backend's own configuration (``SimConfig`` for ``sim``).
     """
@@ -63,6 +68,7 @@ class HardwareConfig:
     diagnostics_period_s: float
     driver: Any
     limits: SafetyLimits = field(repr=False)
+    torque_dither: bool = False
 
 
 def build_config(values: Mapping[str, Any], backend: Backend) -> HardwareConfig:
@@ -92,7 +98,8 @@ def build_config(values: Mapping[str, Any], backend: Backend) -> HardwareConfig:
     except ValueError as exc:
         raise ConfigError(f'safety.{exc}') from None
     return HardwareConfig(backend=v['backend'], joint_state_rate_hz=v['joint_state_rate_hz'],
-                          diagnostics_period_s=v['diagnostics_period_s'], driver=driver, limits=limits)
+                          diagnostics_period_s=v['diagnostics_period_s'], driver=driver, limits=limits,
+                          torque_dither=bool(v.get('torque_dither', False)))
 
 
 def replace_live(old: HardwareConfig, new: HardwareConfig, backend: Backend) -> HardwareConfig:

@@ -29,6 +29,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
+from pantilt_hw.torque_dither import TorqueGrid
+
 N_AXES = 2
 
 
@@ -207,6 +209,18 @@ class PanTiltPlant:
         self.time = 0.0
 
     # -- inputs -------------------------------------------------------------------------------------
+    @property
+    def torque_grid(self) -> TorqueGrid | None:
+        """The torques the actuator can output (servo current or D/A codes), None if continuous."""
+        if self._servo_lsb is not None and self._servo_codes is not None:
+            (pan, tilt), (top_pan, top_tilt) = self._servo_lsb, self._servo_codes
+            return TorqueGrid(lsb_nm=(pan, tilt), code_min=(-top_pan, -top_tilt),
+                              code_max=(top_pan, top_tilt))
+        if self._lsb is None:
+            return None
+        return TorqueGrid(lsb_nm=(self._lsb[0], self._lsb[1]), code_min=(self._code_min, self._code_min),
+                          code_max=(self._code_max, self._code_max))
+
     def quantise_torque(self, torque: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """What the D/A converter (or the servo's current quantiser) puts out for a torque request.
 

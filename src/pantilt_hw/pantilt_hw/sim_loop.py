@@ -89,9 +89,10 @@ class SimulationLoop(DriveLoop):
     """
 
     def __init__(self, driver: SimDriver, safety: SafetyLayer, config: SimConfig, outputs: SimOutputs,
-                 log: Log, epoch_s: float = 0.0, running: Callable[[], bool] = lambda: True) -> None:
+                 log: Log, epoch_s: float = 0.0, running: Callable[[], bool] = lambda: True,
+                 torque_dither: bool = False) -> None:
         """Nothing started."""
-        super().__init__(driver, safety, log, running)
+        super().__init__(driver, safety, log, running, torque_dither=torque_dither)
         self.sim_driver = driver
         self.config = config
         self.outputs = outputs
@@ -129,6 +130,7 @@ class SimulationLoop(DriveLoop):
         with self.lock:
             self.safety.reset()
             self.driver.enable()
+            self._start_dither()
             self.active = True
 
     def disable(self) -> None:
@@ -207,7 +209,8 @@ class SimulationLoop(DriveLoop):
             'lockstep_acks_stale': c.acks_stale, 'lockstep_acks_kept': len(self.acks),
             'lockstep_misses_image': c.lockstep_misses['image'],
             'lockstep_misses_joint_states': c.lockstep_misses['joint_states'],
-            'pacing_overruns': self.pacer.overruns if self.pacer is not None else 0}
+            'pacing_overruns': self.pacer.overruns if self.pacer is not None else 0,
+            **self.dither_diagnostics()}
 
     # -- the simulation thread ----------------------------------------------------------------------
     def _apply_driver_config(self, driver_config: SimConfig) -> None:
@@ -304,6 +307,8 @@ class SimulationLoop(DriveLoop):
             with self.lock:
                 cfg = self.config
                 torque, watchdog = self.safety.output(t, rig.plant.joint_angle)
+                if self.active:
+                    torque = self._dithered(t, torque, periodic=True)
                 if self.active and not np.array_equal(torque, written):
                     driver.write_torque(torque)
                     written = torque

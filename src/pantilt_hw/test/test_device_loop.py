@@ -1,5 +1,6 @@
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +9,7 @@ import pytest
 from pantilt_hw.device_loop import DeviceLoop
 from pantilt_hw.drivers import DriverError, DriverState
 from pantilt_hw.safety import SafetyLayer, SafetyLimits
+from pantilt_hw.torque_dither import TorqueGrid
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fake_driver import GUARD_S, FakeDriver
@@ -219,5 +221,55 @@ def test_a_command_between_two_cycles_is_written_at_once_not_a_cycle_later():
         check, _ = loop.submit([0.3, 0.3])
         assert check is None                                         # inactive: dropped, nothing written
         assert driver.torques[-1] == (0.0, 0.0)
+    finally:
+        loop.stop()
+
+
+class GridDriver(FakeDriver):
+    """A fake whose amplifiers take whole codes of 10 mN·m; each write recorded with its wall time."""
+
+    def __init__(self):
+        super().__init__()
+        self.writes = []
+
+    @property
+    def torque_grid(self):
+        return TorqueGrid(lsb_nm=(0.01, 0.01), code_min=(-100, -100), code_max=(100, 100))
+
+    def _do_write_torque(self, torque):
+        self.writes.append((time.time(), tuple(float(v) for v in torque)))
+        super()._do_write_torque(torque)
+
+
+@pytest.mark.parametrize('dither', [True, False])
+def test_torque_dither_writes_codes_that_average_to_the_command_within_the_limit(dither):
+    driver = GridDriver()
+    outputs = Outputs()
+    safety = SafetyLayer(SafetyLimits(torque_limit=(0.5, 0.055), command_timeout_s=60.0))
+    loop = DeviceLoop(driver, safety, 500.0, outputs, Log(), torque_dither=dither)
+    try:
+        loop.start()
+        loop.enable()
+        check, _ = loop.submit([0.1234, -0.07])          # pitch beyond the 0.055 N·m limit
+        assert check.accepted
+        start = len(driver.writes)
+        outputs.wait_for(len(outputs.samples) + 300)
+        writes = driver.writes[start:]
+        times = np.array([t for t, _ in writes])
+        torques = np.array([w for _, w in writes])
+        spans = np.diff(np.r_[times, time.time()])
+        mean = (torques * spans[:, None]).sum(axis=0) / spans.sum()
+        if dither:
+            assert set(np.round(torques[:, 0] / 0.01).astype(int)) == {12, 13}
+            assert mean[0] == pytest.approx(0.1234, abs=1e-3)          # 10 % of a code
+            assert torques[:, 1].min() >= -0.055                       # never beyond the limit: 0.05
+            assert loop.diagnostics()['torque_dither'] == 'on, [10, 10] mN·m per code'
+        else:
+            assert set(torques[:, 0]) == {0.1234}                      # as commanded: the driver rounds
+            assert loop.diagnostics()['torque_dither'] == 'off'
+        loop.submit([0.0, 0.0])
+        assert driver.wait_for(lambda: driver.torques[-1] == (0.0, 0.0))
+        outputs.wait_for(len(outputs.samples) + 5)
+        assert driver.torques[-1] == (0.0, 0.0)                        # zero stays zero, no residue paid
     finally:
         loop.stop()

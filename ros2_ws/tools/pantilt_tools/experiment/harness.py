@@ -29,6 +29,7 @@ import numpy as np
 from pantilt_hw.plant import PanTiltPlant, RigParameters
 from pantilt_hw.scene import CameraParameters, TargetScene
 from pantilt_hw.seeding import simulator_seeds
+from pantilt_hw.torque_dither import TorqueDither
 from stewart_disturbance.waveforms import AXES, BaseMotion
 
 _YAW = AXES.index('yaw')
@@ -67,6 +68,8 @@ class LoopConfig:
         frame_rate_hz: camera frame rate = vision and outer-loop rate, Hz.
         delay_frames: an image is delivered this many frame periods after its exposure, frames (≥ 0).
         joint_state_rate_hz: RVDT sampling rate = inner-loop rate, Hz.
+        torque_dither: every torque goes through the hardware node's dither onto the rig's grid
+            (:class:`pantilt_hw.torque_dither.TorqueDither`, as the drive loop writes it) before the plant.
         off_s: duration of the control-off phase (zero torque), s.
         on_s: duration of the control-on phase, s.
         occlusions: windows ``(start_s, end_s)`` in which the target is hidden.
@@ -85,6 +88,7 @@ class LoopConfig:
     frame_rate_hz: float = 10.0
     delay_frames: int = 1
     joint_state_rate_hz: float = 100.0
+    torque_dither: bool = False
     off_s: float = 30.0
     on_s: float = 90.0
     occlusions: tuple[tuple[float, float], ...] = ()
@@ -255,7 +259,12 @@ def simulate(
             plant.advance((tick - tick_now) * 1e-9)
             tick_now = tick
 
-    def apply(torque: np.ndarray) -> None:
+    grid = plant.torque_grid if config.torque_dither else None
+    dither = None if grid is None else TorqueDither(grid, (math.inf, math.inf))
+
+    def apply(torque: np.ndarray, periodic: bool = False) -> None:
+        if dither is not None:
+            torque = dither.output(tick_now * 1e-9, torque, periodic)
         plant.set_torque_command(torque)
 
     while i_js < n_js:
@@ -313,7 +322,7 @@ def simulate(
             active = True
         if active:
             q_meas, qd_meas = plant.measure_joints()
-            apply(np.asarray(controller.inner_command(t_js, q_meas, qd_meas), dtype=float))
+            apply(np.asarray(controller.inner_command(t_js, q_meas, qd_meas), dtype=float), periodic=True)
         x = theta_js[i_js] + plant.joint_angle
         camera_angle[i_js] = x
         joint_angle[i_js] = plant.joint_angle

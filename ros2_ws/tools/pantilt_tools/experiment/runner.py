@@ -75,6 +75,7 @@ def loop_config(scenario: Scenario) -> LoopConfig:
         frame_rate_hz=camera.rate_hz,
         delay_frames=camera.delay_frames,
         joint_state_rate_hz=scenario.joint_state_rate_hz,
+        torque_dither=scenario.torque_dither,
         off_s=scenario.phases.off_s,
         on_s=scenario.phases.on_s,
         occlusions=camera.occlusions,

@@ -8,8 +8,9 @@ A scenario is YAML (see docs/experiments.md for every key)::
     disturbance:
       yaw:   [{amplitude_deg: 2.0, frequency_hz: 0.3, phase_deg: 0}]
       pitch: []
-    rig: {m: [2132.0, 79100.0], friction: 0.5}        # any RigParameters field, plus joint_state_rate_hz and
-                                                      # backend (sim | dynamixel-emulated, for --graph)
+    rig: {m: [2132.0, 79100.0], friction: 0.5}        # any RigParameters field, plus joint_state_rate_hz,
+                                                      # torque_dither (bool) and backend (sim |
+                                                      # dynamixel-emulated, for --graph)
     camera: {rate_hz: 10, delay_frames: 1, focal_px: 800, occlusions: []}
     controller: {type: asc, preset: default, params: {}}
     target: {yaw: [{kind: sine, amplitude_deg: 10, frequency_hz: 0.02, start_s: 30}]}   # optional
@@ -237,6 +238,8 @@ class Scenario:
             simulator in lock-step, or ``dynamixel-emulated``, the hardware node's Dynamixel backend
             driving the rig emulator on a pseudo-terminal, on the wall clock (``RIG_BACKENDS``).
         joint_state_rate_hz: RVDT sampling rate = inner-loop rate, Hz.
+        torque_dither: the hardware's torque writes dithered onto the amplifiers' grid (``rig.torque_dither``,
+            the hardware node's ``torque_dither``; in-process the same dither before the plant).
         camera: camera and vision-loop settings.
         controller: controller choice and parameters.
         tracker: overrides of the tracker's parameters (``TrackerParameters`` fields).
@@ -253,6 +256,7 @@ class Scenario:
     rig: RigParameters = field(default_factory=RigParameters)
     rig_backend: str = 'sim'
     joint_state_rate_hz: float = 100.0
+    torque_dither: bool = False
     camera: CameraSection = field(default_factory=CameraSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
     tracker: Mapping[str, Any] = field(default_factory=dict)
@@ -276,6 +280,8 @@ class Scenario:
             camera[key] = dataclass_to_plain(getattr(self.camera, key))
         rig = dataclass_to_plain(self.rig)
         rig['joint_state_rate_hz'] = self.joint_state_rate_hz
+        if self.torque_dither:
+            rig['torque_dither'] = True
         if self.rig_backend != 'sim':
             rig['backend'] = self.rig_backend
         return {
@@ -334,9 +340,10 @@ def _disturbance(value: Any, path: str, base_dir: str) -> Disturbance:
 RIG_BACKENDS = ('sim', 'dynamixel-emulated')
 
 
-def _rig(value: Any, path: str) -> tuple[RigParameters, float, str]:
+def _rig(value: Any, path: str) -> tuple[RigParameters, float, str, bool]:
     mapping = dict(expect_mapping(value, path))
     backend = coerce(mapping.pop('backend', 'sim'), str, join(path, 'backend'))
+    dither = coerce(mapping.pop('torque_dither', False), bool, join(path, 'torque_dither'))
     if backend not in RIG_BACKENDS:
         raise ScenarioError(join(path, 'backend'),
                             f'one of {", ".join(RIG_BACKENDS)} expected, got {backend!r}')
@@ -347,7 +354,7 @@ def _rig(value: Any, path: str) -> tuple[RigParameters, float, str]:
             raise ScenarioError(
                 join(path, 'joint_state_rate_hz'), f'a finite rate > 0 Hz expected, got {rate!r}'
             )
-    return build_dataclass(RigParameters, mapping, path), rate, backend
+    return build_dataclass(RigParameters, mapping, path), rate, backend, dither
 
 
 def _camera(value: Any, path: str) -> CameraSection:
@@ -423,7 +430,7 @@ def scenario_from_mapping(data: Any, source: str = '') -> Scenario:
     seed = coerce(mapping.get('seed', 0), int, 'seed')
     if seed < 0:
         raise ScenarioError('seed', f'≥ 0 expected, got {seed}')
-    rig, js_rate, rig_backend = _rig(mapping.get('rig'), 'rig')
+    rig, js_rate, rig_backend, torque_dither = _rig(mapping.get('rig'), 'rig')
     return Scenario(
         name=name,
         seed=seed,
@@ -434,6 +441,7 @@ def scenario_from_mapping(data: Any, source: str = '') -> Scenario:
         ),
         rig=rig,
         rig_backend=rig_backend,
+        torque_dither=torque_dither,
         joint_state_rate_hz=js_rate,
         camera=_camera(mapping.get('camera'), 'camera'),
         controller=_controller(mapping.get('controller'), 'controller',

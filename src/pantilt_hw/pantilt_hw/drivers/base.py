@@ -13,6 +13,9 @@ interface keeps what such hardware needs honest:
   (the hardware node calls it about once a second while the driver is faulted); the power stage stays off
   until ``enable``.
 - ``diagnostics`` gives key/values the node adds to its ``/diagnostics`` status.
+- ``torque_grid`` says which torques the amplifiers can output (whole current or D/A codes), so that the
+  drive loop can dither its writes onto it (``pantilt_hw.torque_dither``); None when continuous or not
+  known yet.
 
 Every method but ``diagnostics`` (and the ``state``/``fault`` properties) is called from one thread only:
 the thread that opened the driver (the hardware node's drive loop).
@@ -27,6 +30,8 @@ from types import TracebackType
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from pantilt_hw.torque_dither import TorqueGrid
 
 
 class DriverError(RuntimeError):
@@ -183,6 +188,11 @@ class PanTiltDriver(abc.ABC):
             True when the driver is OPEN again with the power stage off, False while it is not.
         """
         return False
+
+    @property
+    def torque_grid(self) -> TorqueGrid | None:
+        """The torques the amplifiers can output, N·m per code (None: continuous, or unknown while closed)."""
+        return None
 
     def diagnostics(self) -> dict[str, str]:
         """Key/values the hardware node adds to its ``/diagnostics`` status (default: none).

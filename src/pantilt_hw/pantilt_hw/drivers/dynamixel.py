@@ -63,6 +63,7 @@ from pantilt_hw.drivers.dynamixel_config import (
 )
 from pantilt_hw.dynamixel import control_table as ct
 from pantilt_hw.safety import JOINT_NAMES, SafetyLimits
+from pantilt_hw.torque_dither import TorqueGrid
 
 #: Attempts of each configuration transaction (ping, read, write) before open/enable fails.
 ATTEMPTS = 3
@@ -186,6 +187,16 @@ class DynamixelDriver(PanTiltDriver):
             return math.nan
         n = len(self.config.ids)
         return self._bus.port.packet_timeout_s(14 + n, n * (STATUS_BYTES + STATE_BLOCK[1]))
+
+    @property
+    def torque_grid(self) -> TorqueGrid | None:
+        """The servos' Goal Current codes as joint torques, within ±Current Limit (None before configure)."""
+        if len(self.servos) != 2:
+            return None
+        pan, tilt = self.servos
+        return TorqueGrid(lsb_nm=(pan.torque_per_code_nm, tilt.torque_per_code_nm),
+                          code_min=(-pan.current_limit_lsb, -tilt.current_limit_lsb),
+                          code_max=(pan.current_limit_lsb, tilt.current_limit_lsb))
 
     def diagnostics(self) -> dict[str, str]:
         """Key/values for /diagnostics (any thread may call it)."""

@@ -258,6 +258,11 @@ class ServoSetup:
     current_limit_lsb: int
     position_limits: tuple[int, int]
 
+    @property
+    def torque_per_code_nm(self) -> float:
+        """Joint torque of one Goal Current code, N·m (Kt × the model's current LSB)."""
+        return self.torque_constant_nm_per_a * self.model.current_lsb_a
+
     def goal_current_lsb(self, torque_nm: float) -> int:
         """Goal Current (LSB, signed, rounded, clipped to ±Current Limit) for a joint torque (N·m)."""
         lsb = round(self.direction * torque_nm / self.torque_constant_nm_per_a / self.model.current_lsb_a)

@@ -22,6 +22,7 @@ from pantilt_hw.drivers.base import DriverError, JointSample, PanTiltDriver
 from pantilt_hw.plant import PanTiltPlant, RigParameters
 from pantilt_hw.rig import SimulatedRig
 from pantilt_hw.scene import CameraParameters
+from pantilt_hw.torque_dither import TorqueGrid
 
 __all__ = ['PARAMETERS', 'SimConfig', 'SimConfigError', 'SimDriver']
 
@@ -229,6 +230,11 @@ class SimDriver(PanTiltDriver):
     def plant(self) -> PanTiltPlant:
         """The rig's plant (while open)."""
         return self.simulation.plant
+
+    @property
+    def torque_grid(self) -> TorqueGrid | None:
+        """The simulated amplifiers' grid: the rig's servo current or D/A codes (None while closed)."""
+        return None if self._simulation is None else self._simulation.plant.torque_grid
 
     # -- hooks ----------------------------------------------------------------------------------------
     def _do_open(self) -> None:

@@ -1,0 +1,100 @@
+"""The hardware node's torque dither: commanded torques onto the amplifiers' grid, exact on average, ROS-free.
+
+A servo takes its torque as a whole number of current codes (a Dynamixel X-series: 2.69 mA, 4.8 mN·m on an
+XM430-W350), a D/A converter as a whole number of its codes. Rounding each command to the nearest code
+leaves a correlated error of up to half a code, and on a light rig that is the whole disturbance: the 2°,
+0.5 Hz tone of the paper needs about one code of torque on the emulated Dynamixel pan/tilt. The dither
+picks, at each write, the code that the first-order error-feedback requantiser
+(:class:`pantilt_runtime.requantiser.ErrorFeedbackRequantiser`) gives, so that the codes written average to
+the torque commanded over the time each was held. It runs where the writes happen, in the drive loop, on
+the driver's clock: a controller in another process cannot know when its commands reach the bus, and its
+own modulator (the ASC's ``dac_bits``) lost 20–30 dB on the live graph for that (docs/hardware.md).
+
+Never beyond the safety layer's torque limit: the highest code is the last one within it. A torque of
+exactly zero (the watchdog's safe output, a disabled axis, a controller's "off") is written as zero, with
+no error left over to pay back.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+from pantilt_runtime.requantiser import ErrorFeedbackRequantiser
+
+__all__ = ['TorqueDither', 'TorqueGrid']
+
+
+@dataclass(frozen=True)
+class TorqueGrid:
+    """The torques an amplifier can output: whole codes times ``lsb_nm`` within [code_min, code_max].
+
+    Attributes:
+        lsb_nm: torque per code [pan, tilt], N·m (> 0).
+        code_min: lowest code [pan, tilt] (≤ 0).
+        code_max: highest code [pan, tilt] (≥ 0).
+    """
+
+    lsb_nm: tuple[float, float]
+    code_min: tuple[int, int]
+    code_max: tuple[int, int]
+
+    def __post_init__(self) -> None:
+        """Refuse a grid that is not one."""
+        if len(self.lsb_nm) != 2 or not all(math.isfinite(v) and v > 0.0 for v in self.lsb_nm):
+            raise ValueError(f'lsb_nm: two finite positive torques per code expected, got {self.lsb_nm!r}')
+        if len(self.code_min) != 2 or len(self.code_max) != 2 or any(
+                lo > 0 or hi < 0 for lo, hi in zip(self.code_min, self.code_max)):
+            raise ValueError(f'code_min, code_max: ranges around code 0 expected, got '
+                             f'{self.code_min!r}, {self.code_max!r}')
+
+
+class TorqueDither:
+    """The requantiser on an amplifier's grid, fed the drive loop's writes (see the module docstring).
+
+    Args:
+        grid: the amplifiers' grid.
+        torque_limit: the safety layer's torque limit [pan, tilt], N·m: no code beyond it is written.
+    """
+
+    def __init__(self, grid: TorqueGrid, torque_limit: ArrayLike) -> None:
+        """Set up the requantiser for the grid within the limit."""
+        self.grid = grid
+        self._requantiser = self._build(torque_limit)
+        self._wanted = np.zeros(2)
+
+    def _build(self, torque_limit: ArrayLike) -> ErrorFeedbackRequantiser:
+        lsb = np.asarray(self.grid.lsb_nm, dtype=float)
+        within = np.floor(np.asarray(torque_limit, dtype=float) / lsb + 1e-9)
+        return ErrorFeedbackRequantiser(lsb, np.maximum(self.grid.code_min, -within),
+                                        np.minimum(self.grid.code_max, within))
+
+    def set_limit(self, torque_limit: ArrayLike) -> None:
+        """A new torque limit [pan, tilt] (N·m): the grid is cut to it, the accumulated error dropped."""
+        self._requantiser = self._build(torque_limit)
+        self._wanted = np.zeros(2)
+
+    def reset(self) -> None:
+        """Forget the accumulated error (at enable, disable and fault: the motors start from zero)."""
+        self._requantiser.reset()
+        self._wanted = np.zeros(2)
+
+    def output(self, now: float, wanted: ArrayLike, periodic: bool) -> np.ndarray:
+        """The torque to write now (N·m, on the grid) for the torque wanted from now on (N·m).
+
+        Args:
+            now: the instant of the write, s (the drive loop's clock).
+            wanted: the safety layer's torque [pan, tilt], N·m.
+            periodic: the joint-state cycle's write (its intervals set the expected hold), not a write
+                between two cycles.
+        """
+        wanted = np.asarray(wanted, dtype=float)
+        out = self._requantiser.step(now, self._wanted, wanted, periodic)
+        self._wanted = wanted.copy()
+        off = wanted == 0.0
+        if off.any():
+            self._requantiser.zero(off)
+            out = np.where(off, 0.0, out)
+        return out

@@ -1,0 +1,59 @@
+import math
+
+import numpy as np
+import pytest
+
+from pantilt_hw.plant import PanTiltPlant, RigParameters
+from pantilt_hw.rigs import RIGS
+from pantilt_hw.torque_dither import TorqueDither, TorqueGrid
+
+GRID = TorqueGrid(lsb_nm=(0.01, 0.02), code_min=(-100, -100), code_max=(100, 100))
+
+
+def test_writes_are_codes_that_average_to_the_command_also_with_writes_between_cycles():
+    dither = TorqueDither(GRID, (1.0, 1.0))
+    wanted = np.array([0.123, -0.0555])
+    times, outputs = [], []
+    t = 0.0
+    for k in range(400):
+        t += 0.005
+        times.append(t)
+        outputs.append(dither.output(t, wanted, periodic=True))
+        if k % 3 == 0:                       # a command arriving between two cycles, written at once
+            times.append(t + 0.0013)
+            outputs.append(dither.output(t + 0.0013, wanted, periodic=False))
+    outputs = np.asarray(outputs)
+    codes = outputs / np.asarray(GRID.lsb_nm)
+    np.testing.assert_allclose(codes, np.round(codes), atol=1e-9)
+    spans = np.diff(np.r_[times, t + 0.005])
+    mean = (outputs * spans[:, None]).sum(axis=0) / spans.sum()
+    assert np.all(np.abs(mean - wanted) <= [1e-4, 2e-4])               # 1 % of a code
+    assert abs(round(wanted[0] / 0.01) * 0.01 - wanted[0]) > 2e-3      # the nearest code alone: 0.12
+
+
+def test_never_beyond_the_torque_limit_and_exact_zero_for_zero():
+    dither = TorqueDither(GRID, (0.055, 0.055))
+    outs = np.array([dither.output(0.005 * k, [0.0549, -0.06], periodic=True) for k in range(1, 200)])
+    assert outs[:, 0].max() <= 0.055 and outs[:, 1].min() >= -0.055
+    assert dither.output(1.0, [0.0, 0.0], periodic=True).tolist() == [0.0, 0.0]
+    assert dither.output(1.005, [0.0, 0.0], periodic=True).tolist() == [0.0, 0.0]
+    dither.set_limit((0.02, 0.02))
+    outs = [dither.output(1.01 + 0.005 * k, [0.5, 0.5], periodic=True) for k in range(10)]
+    assert max(np.max(np.abs(o)) for o in outs) <= 0.02
+
+
+def test_the_plant_names_its_grid():
+    servo = PanTiltPlant(RIGS['dynamixel-xm430']).torque_grid
+    assert servo is not None and servo.code_max == (1193, 1193) and servo.code_min == (-1193, -1193)
+    assert servo.lsb_nm[0] == pytest.approx(1.783 * 2.69e-3, rel=1e-3)
+    dac = PanTiltPlant(RigParameters()).torque_grid
+    assert dac is not None and dac.code_min == (-2048, -2048) and dac.code_max == (2047, 2047)
+    assert PanTiltPlant(RigParameters(dac_bits=0)).torque_grid is None
+
+
+@pytest.mark.parametrize('kwargs', [dict(lsb_nm=(0.0, 0.1)), dict(lsb_nm=(math.inf, 0.1)),
+                                    dict(code_min=(1, 0)), dict(code_max=(-1, 5))])
+def test_a_grid_that_is_not_one_is_refused(kwargs):
+    fields = dict(lsb_nm=(0.1, 0.1), code_min=(-1, -1), code_max=(1, 1)) | kwargs
+    with pytest.raises(ValueError):
+        TorqueGrid(**fields)
