@@ -318,6 +318,10 @@ class Pacer:
         self._wall0 = clock()
         self._sim0 = 0.0
 
+    def wall_time(self, t: float) -> float | None:
+        """The wall-clock instant of sim time ``t`` (s, the pacer's clock), None when running flat out."""
+        return None if self.rate <= 0.0 else self._wall0 + (t - self._sim0) / self.rate
+
     def wait_until(self, t: float) -> None:
         """Wait until the wall clock reaches sim time ``t`` (s); re-anchor (one overrun) when far behind."""
         if self.rate <= 0.0:

@@ -152,3 +152,26 @@ def test_a_physics_thread_held_up_catches_up_with_the_wall_clock_instead_of_runn
     assert servo_rig.pacer.overruns == 0                       # no re-anchor
     assert servo_rig.rig.time >= 0.5                            # caught up with the wall clock
     assert [round(t.stamp_s, 3) for t in outputs.truths[:3]] == [0.0, 0.005, 0.01]   # nothing skipped
+
+
+def test_a_goal_current_acts_from_its_arrival_not_from_the_next_physics_step():
+    clock = FakeClock()
+    servo = EmulatedServo(1, 'XM430-W350', clock=clock)
+    drive(servo, 0)
+    assert servo.take_mean_drive_lsb() == 0.0                   # the first take: the current now
+    clock.t = 0.0005
+    servo.write(ct.GOAL_CURRENT.address, (100).to_bytes(2, 'little', signed=True))
+    clock.t = 0.002
+    assert servo.take_mean_drive_lsb() == pytest.approx(75.0)    # 100 for 1.5 ms of the 2 ms step
+    clock.t = 0.003
+    servo.write(ct.GOAL_CURRENT.address, (-20).to_bytes(2, 'little', signed=True))
+    clock.t = 0.009                                              # the physics thread stalled: it catches up
+    assert servo.take_mean_drive_lsb(until=0.004) == pytest.approx((100 + -20) / 2)
+    assert servo.take_mean_drive_lsb(until=0.006) == pytest.approx(-20.0)
+    servo.tick()                                                 # no watchdog set: nothing trips
+    servo.write(ct.TORQUE_ENABLE.address, bytes([0]))            # torque off at 9 ms
+    assert servo.take_mean_drive_lsb(until=0.008) == pytest.approx(-20.0)
+    clock.t = 0.010
+    assert servo.take_mean_drive_lsb() == pytest.approx(-20.0 / 2)   # off from 9 ms on
+    clock.t = 0.012
+    assert servo.take_mean_drive_lsb() == 0.0

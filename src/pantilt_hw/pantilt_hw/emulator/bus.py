@@ -414,6 +414,7 @@ class EmulatedBus:
         """
         for servo, now in zip(self._servos, times):
             servo.tick(now)
+            servo.note_drive(now)     # a tripped watchdog stops the current from then on
 
     def _serve(self, packet: Packet, received_s: float) -> None:
         self.packet_log.append(received_s, packet)
@@ -429,6 +430,8 @@ class EmulatedBus:
         for servo in addressed:
             servo.note_instruction()
         replies = execute(packet, addressed)
+        for servo in addressed:
+            servo.note_drive()        # a Goal Current acts from its arrival, not the next physics step
         rate = host_baud or self.baud_rate
         bus_s = received_s + proto.wire_time_s(len(proto.encode(packet)), rate)
         for servo, frame in replies:

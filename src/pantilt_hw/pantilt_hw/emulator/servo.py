@@ -28,6 +28,7 @@ from __future__ import annotations
 import struct
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 from pantilt_hw.dynamixel import control_table as ct
@@ -121,6 +122,8 @@ class EmulatedServo:
         self._shutdown = False
         self._tripped = False
         self._last_instruction_s = clock()
+        self._drive_changes: deque[tuple[float, int]] = deque(maxlen=4096)   # (from when, current)
+        self._drive_from: float | None = None                     # the last take_mean_drive_lsb's end
         self._reset_ram()
         self._turn_base = None  # the first set_present fixes the turn the servo powered on in
 
@@ -268,6 +271,69 @@ class EmulatedServo:
             if int(flags) & self._get(ct.SHUTDOWN):
                 self._shutdown = True
                 self._put(ct.TORQUE_ENABLE, 0)
+                self.note_drive()
+
+    def note_drive(self, now: float | None = None) -> None:
+        """The current the servo drives may have changed at ``now`` (its clock): it is held from then on.
+
+        The bus thread calls it after each instruction it served and each watchdog judgement, so that a
+        Goal Current acts from the instant it arrived (the servo's current loop follows it within its own
+        cycle, far below a millisecond), not from the physics thread's next step.
+        """
+        with self._lock:
+            now = self._clock() if now is None else now
+            value = self._drive_lsb()
+            changes = self._drive_changes
+            if not changes or changes[-1][1] != value:
+                changes.append((max(now, changes[-1][0]) if changes else now, value))
+
+    def take_mean_drive_lsb(self, until: float | None = None) -> float:
+        """The mean current driven from the last call to ``until`` (its clock; default now), time-weighted.
+
+        In the model's current unit, for the physics step that just ended. The first call returns the
+        current driven now. A change not noted (:meth:`note_drive`) counts from this call on.
+        """
+        with self._lock:
+            now = self._clock()
+            end = now if until is None else until
+            value = self._drive_lsb()
+            changes = self._drive_changes
+            if not changes or changes[-1][1] != value:
+                changes.append((max(now, changes[-1][0]) if changes else now, value))
+            start, self._drive_from = self._drive_from, end
+            if start is None or end <= start:
+                held = changes[0][1]
+                for t, v in changes:
+                    if t <= end:
+                        held = v
+                self._prune_drive(end)
+                return float(held)
+            area = 0.0
+            for i, (t, v) in enumerate(changes):
+                t_next = changes[i + 1][0] if i + 1 < len(changes) else end
+                lo, hi = max(t, start), min(t_next, end)
+                if hi > lo:
+                    area += v * (hi - lo)
+            first = changes[0][0]
+            if first > start:                         # nothing known before the first change: its value
+                area += changes[0][1] * (min(first, end) - start)
+            self._prune_drive(end)
+            return area / (end - start)
+
+    def _prune_drive(self, end: float) -> None:
+        """Keep the value in force at ``end`` (as from ``end``) and the changes after it."""
+        changes = self._drive_changes
+        while len(changes) > 1 and changes[1][0] <= end:
+            changes.popleft()
+        t, v = changes[0]
+        changes[0] = (max(t, end) if t <= end else t, v)
+
+    def _drive_lsb(self) -> int:
+        if (not self.torque_enabled or self._tripped or self._shutdown
+                or self._get(ct.OPERATING_MODE) != OperatingMode.CURRENT):
+            return 0
+        limit = self._get(ct.CURRENT_LIMIT)
+        return max(-limit, min(limit, self._get(ct.GOAL_CURRENT)))
 
     def drive_current_lsb(self, tick: bool = True) -> int:
         """The current the servo drives now, in the model's current unit.
@@ -284,11 +350,12 @@ class EmulatedServo:
         with self._lock:
             if tick:
                 self.tick()
-            if (not self.torque_enabled or self._tripped or self._shutdown
-                    or self._get(ct.OPERATING_MODE) != OperatingMode.CURRENT):
-                return 0
-            limit = self._get(ct.CURRENT_LIMIT)
-            return max(-limit, min(limit, self._get(ct.GOAL_CURRENT)))
+            return self._drive_lsb()
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        """The servo's clock (monotonic, s)."""
+        return self._clock
 
     def now(self) -> float:
         """The servo's clock now, s (``tick``'s and ``note_instruction``'s time base)."""
@@ -303,6 +370,7 @@ class EmulatedServo:
                     and now - self._last_instruction_s > period * ct.BUS_WATCHDOG_LSB_S):
                 self._tripped = True
                 self._put(ct.BUS_WATCHDOG, -1)
+                self.note_drive(now)
 
     def note_instruction(self, now: float | None = None) -> None:
         """An instruction addressed to this servo (or broadcast) arrived: run the watchdog, then feed it."""
@@ -404,6 +472,7 @@ class EmulatedServo:
                     self._reset_turns()
             if ct.BUS_WATCHDOG in fields and self._get(ct.BUS_WATCHDOG) == 0:
                 self._tripped = False
+            self.note_drive()
             return self._error()
 
     def reg_write(self, address: int, data: bytes) -> int:
@@ -429,6 +498,7 @@ class EmulatedServo:
             self._table[ct.HARDWARE_ERROR_STATUS.address] = 0
             self._reset_ram()
             self._last_instruction_s = self._clock()
+            self.note_drive()
 
     def factory_reset(self, option: int) -> int:
         """FACTORY_RESET: 0xFF all, 0x01 all but ID, 0x02 all but ID and baud rate (then a reboot)."""

@@ -5,10 +5,12 @@ the same objects the ``sim`` backend steps) stands for the pan/tilt mechanism; t
 :class:`~pantilt_hw.emulator.servo.EmulatedServo` stand for the X-series servos on its joints. Every
 integration step :class:`ServoRig`:
 
-- reads the current each servo drives now (Goal Current within the Current Limit; zero with torque off, a
-  tripped Bus Watchdog or a latched shutdown) and applies ``τ_k = direction_k · K_t,k · I_k`` (N·m) to the
-  plant, held until the next step (zero-order hold, as the servo's current loop holds it between its own
-  cycles);
+- applies ``τ_k = direction_k · K_t,k · Ī_k`` (N·m) to the plant over the step just ended, with Ī_k the
+  mean current the servo drove during it (Goal Current within the Current Limit; zero with torque off, a
+  tripped Bus Watchdog or a latched shutdown), each value weighted by the time it was held from the instant
+  its packet arrived (``EmulatedServo.take_mean_drive_lsb``): a real servo's current loop follows a new
+  Goal Current within its own cycle, so a current the host writes 1 ms into a 2 ms step acts for 1 ms, not
+  from the next step (a host that dithers its codes relies on each being held as long as it was written);
 - writes what each servo's sensors read back into its control table: Present Position (4096 per turn,
   multi-turn, ``zero_position_lsb`` at joint angle 0), Present Velocity (0.229 rev/min per LSB) and Present
   Current (the plant's applied torque, after the actuator lag, over ``K_t``), from the plant's measured
@@ -119,10 +121,14 @@ class ServoRig:
             self._update_servos()
 
     # -- one step -----------------------------------------------------------------------------------
-    def drive_torque(self) -> np.ndarray:
-        """The joint torque the servos drive now [pan, tilt], N·m (applied to the plant)."""
+    def drive_torque(self, until: float | None = None) -> np.ndarray:
+        """The mean joint torque the servos drove since the last call [pan, tilt], N·m (applied to the plant).
+
+        Args:
+            until: the end of the step on the servos' clock (s); None: now.
+        """
         # the bus thread judges the Bus Watchdog (EmulatedBus), not this one: see drive_current_lsb
-        codes = np.array([s.drive_current_lsb(tick=False) for s in self.servos], dtype=float)
+        codes = np.array([s.take_mean_drive_lsb(until) for s in self.servos], dtype=float)
         self.torque = self.direction * self.torque_constant * self.current_lsb_a * codes
         self.rig.set_torque(self.torque)
         return self.torque
@@ -155,13 +161,21 @@ class ServoRig:
                     rig.tick_clock()
                 event = rig.due()
             self._update_servos()
-            self.drive_torque()
             t_next = rig.next_event_time()
         return t_next
 
-    def advance_to(self, t: float) -> None:
-        """Integrate the rig up to ``t`` (s) with the servos' torque held."""
+    def advance_to(self, t: float, wall_s: float | None = None) -> None:
+        """Integrate the rig up to ``t`` (s) with the mean torque the servos drove meanwhile.
+
+        Called when the step has passed, so the servos' currents over it are known.
+
+        Args:
+            t: the rig's time at the end of the step, s.
+            wall_s: that instant on the servos' clock (s); None: now (a physics thread catching up after a
+                stall passes it, so that each step gets the currents of its own span).
+        """
         with self.lock:
+            self.drive_torque(wall_s)
             self.rig.advance_to(t)
             self.steps += 1
 
@@ -174,6 +188,7 @@ class ServoRig:
         anchor).
         """
         pacer = self.pacer = Pacer(rate, sleep=stop.wait, clock=clock)
+        same_clock = all(servo.clock is clock for servo in self.servos)
         # Never re-anchor: the rig's time is the wall clock's (its stamps and the base motion are on it), so
         # a physics thread held up catches up (exact ZOH steps, at once) instead of running late from then
         # on. A re-anchor at start-up under load had left every image 260 ms older than its stamp said.
@@ -186,4 +201,4 @@ class ServoRig:
             time.sleep(0)    # let the bus thread have the GIL between two steps, also while catching up
             if stop.is_set():
                 break
-            self.advance_to(t_next)
+            self.advance_to(t_next, pacer.wall_time(t_next) if same_clock else None)
