@@ -175,3 +175,33 @@ def test_a_goal_current_acts_from_its_arrival_not_from_the_next_physics_step():
     assert servo.take_mean_drive_lsb() == pytest.approx(-20.0 / 2)   # off from 9 ms on
     clock.t = 0.012
     assert servo.take_mean_drive_lsb() == 0.0
+
+
+def test_a_step_is_integrated_stretch_by_stretch_where_the_current_changed():
+    # One 2 ms step with 100 codes for its first 0.5 ms only, against the same impulse spread evenly over
+    # it; then 50 ms without current. The joint rate ends the same, the angle does not: the early push had
+    # 0.75 ms longer to act (the mean held for the whole step, as before, gives the two the same angle).
+    ends = []
+    for early in (True, False):
+        servo_rig, servos, clock = make()
+        drive(servos[1], 0)
+        servo_rig.step(Outputs())
+        for servo in servos.values():
+            servo.take_drive_segments()                          # the first take: from now on
+        start = servo_rig.rig.time
+        if early:
+            servos[1].write(ct.GOAL_CURRENT.address, (100).to_bytes(2, 'little', signed=True))
+            clock.t = 0.0005
+            servos[1].write(ct.GOAL_CURRENT.address, (0).to_bytes(2, 'little', signed=True))
+        else:
+            servos[1].write(ct.GOAL_CURRENT.address, (25).to_bytes(2, 'little', signed=True))
+        clock.t = 0.002
+        servo_rig.advance_to(start + 0.002)
+        servos[1].write(ct.GOAL_CURRENT.address, (0).to_bytes(2, 'little', signed=True))
+        for k in range(2, 27):
+            clock.t = 0.002 * k
+            servo_rig.advance_to(start + 0.002 * k)
+        ends.append((servo_rig.rig.plant.joint_angle[0], servo_rig.rig.plant.joint_rate[0]))
+    (q_early, v_early), (q_even, v_even) = ends
+    assert v_early == pytest.approx(v_even, rel=0.01)
+    assert q_early - q_even == pytest.approx(v_even * 0.75e-3 / math.exp(-4.77 * 0.05), rel=0.3)

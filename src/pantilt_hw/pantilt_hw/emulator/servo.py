@@ -78,6 +78,10 @@ CLEAR_MULTI_TURN = b'\x01\x44\x58\x4c\x22'
 """CLEAR instruction parameters that reset the multi-turn count (Protocol 2.0 page, 'Clear')."""
 
 
+#: Longest extrapolation of the encoder past the physics' last step, s (a stalled physics thread).
+EXTRAPOLATE_MAX_S = 0.02
+
+
 class ServoError(ValueError):
     """An emulated servo built with impossible settings."""
 
@@ -117,6 +121,7 @@ class EmulatedServo:
         self._factory_reset_eeprom(servo_id, baud_code)
         self._put(ct.RETURN_DELAY_TIME, return_delay)
         self._position_lsb = 0
+        self._position_exact: tuple[float, float, float] | None = None   # (counts, counts/s, at s)
         self._turn_base: int | None = None
         self._registered: tuple[int, bytes] | None = None
         self._shutdown = False
@@ -177,7 +182,11 @@ class EmulatedServo:
 
     def _present_position(self) -> int:
         base = self._turn_base or 0
-        value = self._position_lsb - base + self._get(ct.HOMING_OFFSET)
+        position = self._position_lsb
+        if self._position_exact is not None:
+            exact, rate, at = self._position_exact
+            position = round(exact + rate * min(max(0.0, self._clock() - at), EXTRAPOLATE_MAX_S))
+        value = position - base + self._get(ct.HOMING_OFFSET)
         return max(-(2**31), min(2**31 - 1, value))
 
     def _error(self, code: int = 0) -> int:
@@ -236,8 +245,14 @@ class EmulatedServo:
     # ---- the physics' side ---------------------------------------------------------------------------
 
     def set_present(self, position_lsb: int, velocity_lsb: int, current_lsb: int, voltage_dv: int = 120,
-                    temperature_c: int = 40) -> None:
+                    temperature_c: int = 40, position_exact_lsb: float | None = None,
+                    position_rate_lsb_s: float = 0.0, at_s: float | None = None) -> None:
         """Feed the measured values.
+
+        With ``position_exact_lsb`` the encoder is read at the instant of each READ, as a real servo's is:
+        Present Position is then the whole count nearest to ``position_exact_lsb + position_rate_lsb_s ·
+        (now − at_s)`` (at most ``EXTRAPOLATE_MAX_S`` ahead), not the count of the physics' last step
+        (up to a step old, a step of jitter on every sample the host stamps at its read).
 
         Args:
             position_lsb: multi-turn encoder count, 4096 per revolution (continuous, not wrapped).
@@ -245,9 +260,15 @@ class EmulatedServo:
             current_lsb: the model's current unit (``model.current_lsb_a``).
             voltage_dv: input voltage, 0.1 V per LSB (outside the voltage limits latches INPUT_VOLTAGE).
             temperature_c: °C (above Temperature Limit(31) latches OVERHEATING).
+            position_exact_lsb: the true encoder position, counts (None: ``position_lsb`` as it is).
+            position_rate_lsb_s: its rate of change, counts/s.
+            at_s: the instant of ``position_exact_lsb`` on the servo's clock, s (None: now).
         """
         with self._lock:
             self._position_lsb = int(position_lsb)
+            at = self._clock() if at_s is None else at_s
+            self._position_exact = None if position_exact_lsb is None else (
+                float(position_exact_lsb), float(position_rate_lsb_s), at)
             if self._turn_base is None:
                 self._reset_turns()
             self._put(ct.PRESENT_VELOCITY, int(velocity_lsb))
@@ -287,11 +308,13 @@ class EmulatedServo:
             if not changes or changes[-1][1] != value:
                 changes.append((max(now, changes[-1][0]) if changes else now, value))
 
-    def take_mean_drive_lsb(self, until: float | None = None) -> float:
-        """The mean current driven from the last call to ``until`` (its clock; default now), time-weighted.
+    def take_drive_segments(self, until: float | None = None) -> list[tuple[float, float]]:
+        """The currents driven from the last call to ``until`` (its clock; default now), in order.
 
-        In the model's current unit, for the physics step that just ended. The first call returns the
-        current driven now. A change not noted (:meth:`note_drive`) counts from this call on.
+        For the physics step that just ended: (fraction of the span, current in the model's unit) per
+        stretch the current was constant, the fractions summing to 1. The first call (or an empty span)
+        gives the current driven at ``until`` for the whole step. A change not noted (:meth:`note_drive`)
+        counts from this call on.
         """
         with self._lock:
             now = self._clock()
@@ -307,18 +330,26 @@ class EmulatedServo:
                     if t <= end:
                         held = v
                 self._prune_drive(end)
-                return float(held)
-            area = 0.0
+                return [(1.0, float(held))]
+            segments: list[tuple[float, float]] = []
+            first = changes[0][0]
+            if first > start:                         # nothing known before the first change: its value
+                segments.append(((min(first, end) - start), float(changes[0][1])))
             for i, (t, v) in enumerate(changes):
                 t_next = changes[i + 1][0] if i + 1 < len(changes) else end
                 lo, hi = max(t, start), min(t_next, end)
                 if hi > lo:
-                    area += v * (hi - lo)
-            first = changes[0][0]
-            if first > start:                         # nothing known before the first change: its value
-                area += changes[0][1] * (min(first, end) - start)
+                    segments.append((hi - lo, float(v)))
             self._prune_drive(end)
-            return area / (end - start)
+            span = end - start
+            return [(d / span, v) for d, v in segments] or [(1.0, float(value))]
+
+    def take_mean_drive_lsb(self, until: float | None = None) -> float:
+        """The mean current driven from the last call to ``until`` (its clock; default now), time-weighted.
+
+        In the model's current unit (:meth:`take_drive_segments`, averaged).
+        """
+        return sum(share * value for share, value in self.take_drive_segments(until))
 
     def _prune_drive(self, end: float) -> None:
         """Keep the value in force at ``end`` (as from ``end``) and the changes after it."""

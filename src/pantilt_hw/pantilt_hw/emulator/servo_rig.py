@@ -5,12 +5,13 @@ the same objects the ``sim`` backend steps) stands for the pan/tilt mechanism; t
 :class:`~pantilt_hw.emulator.servo.EmulatedServo` stand for the X-series servos on its joints. Every
 integration step :class:`ServoRig`:
 
-- applies ``τ_k = direction_k · K_t,k · Ī_k`` (N·m) to the plant over the step just ended, with Ī_k the
-  mean current the servo drove during it (Goal Current within the Current Limit; zero with torque off, a
-  tripped Bus Watchdog or a latched shutdown), each value weighted by the time it was held from the instant
-  its packet arrived (``EmulatedServo.take_mean_drive_lsb``): a real servo's current loop follows a new
-  Goal Current within its own cycle, so a current the host writes 1 ms into a 2 ms step acts for 1 ms, not
-  from the next step (a host that dithers its codes relies on each being held as long as it was written);
+- applies ``τ_k = direction_k · K_t,k · I_k`` (N·m) to the plant over the step just ended, stretch by
+  stretch as the current I_k the servo drove changed during it (Goal Current within the Current Limit; zero
+  with torque off, a tripped Bus Watchdog or a latched shutdown), each value from the instant its packet
+  arrived (``EmulatedServo.take_drive_segments``; the stretches on a grid of ``SUBSTEPS`` per step): a real
+  servo's current loop follows a new Goal Current within its own cycle, so a current the host writes 1 ms
+  into a 2 ms step acts for the last 1 ms of it, not from the next step, nor as a mean over the whole step
+  (a host that dithers its codes relies on each acting when and as long as it was written);
 - writes what each servo's sensors read back into its control table: Present Position (4096 per turn,
   multi-turn, ``zero_position_lsb`` at joint angle 0), Present Velocity (0.229 rev/min per LSB) and Present
   Current (the plant's applied torque, after the actuator lag, over ``K_t``), from the plant's measured
@@ -23,6 +24,7 @@ truth the rig produces, and feeding it the base motion.
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -37,6 +39,23 @@ from pantilt_hw.emulator.servo import EmulatedServo
 from pantilt_hw.rig import Frame, GroundTruth, Pacer, RigEvent, SimulatedRig
 
 __all__ = ['RigOutputs', 'ServoMounting', 'ServoRig', 'ServoRigError']
+
+
+#: A physics step is cut where a servo's current changed, on a grid of this many parts of the step (for a
+#: 2 ms step, 50 µs): each stretch integrated exactly with its own current, so that where in the step a
+#: code changed counts (the mean over the step, held for all of it, moved the joint by up to 0.5 µrad a
+#: step for one code: a drift the loop saw as a torque error at low frequency; docs/hardware.md).
+SUBSTEPS = 40
+
+
+def _value_at(segments: list[tuple[float, float]], x: float) -> float:
+    """The value of piecewise-constant ``segments`` ((share, value) in order) at ``x`` in [0, 1]."""
+    edge = 0.0
+    for share, value in segments:
+        edge += share
+        if x < edge:
+            return value
+    return segments[-1][1]
 
 
 class ServoRigError(ValueError):
@@ -127,22 +146,47 @@ class ServoRig:
         Args:
             until: the end of the step on the servos' clock (s); None: now.
         """
-        # the bus thread judges the Bus Watchdog (EmulatedBus), not this one: see drive_current_lsb
-        codes = np.array([s.take_mean_drive_lsb(until) for s in self.servos], dtype=float)
-        self.torque = self.direction * self.torque_constant * self.current_lsb_a * codes
+        segments = self._torque_segments(until)
+        self.torque = sum((share * torque for share, torque in segments), np.zeros(2))
         self.rig.set_torque(self.torque)
         return self.torque
 
-    def _update_servos(self) -> None:
+    def _torque_segments(self, until: float | None) -> list[tuple[float, np.ndarray]]:
+        """(share of the step, joint torque [pan, tilt] N·m) per stretch both servos' currents held."""
+        # the bus thread judges the Bus Watchdog (EmulatedBus), not this one: see drive_current_lsb
+        per_servo = [s.take_drive_segments(until) for s in self.servos]
+        scale = self.direction * self.torque_constant * self.current_lsb_a
+        edges = sorted({0.0, 1.0, *(float(np.cumsum([d for d, _ in segs])[i])
+                                     for segs in per_servo for i in range(len(segs) - 1))})
+        # the step's stretches on a grid of 1/SUBSTEPS of it: the plant's exact steps stay few distinct ones
+        grid = sorted({round(e * SUBSTEPS) for e in edges})
+        out = []
+        for lo, hi in itertools.pairwise(grid):
+            mid = (lo + hi) / 2.0 / SUBSTEPS
+            codes = np.array([_value_at(segs, mid) for segs in per_servo])
+            out.append(((hi - lo) / SUBSTEPS, scale * codes))
+        return out
+
+    def _update_servos(self, wall_s: float | None = None) -> None:
         joints = self.rig.read_joints()
         position = self.zero + self.direction * joints.position / POSITION_LSB_RAD
         velocity = self.direction * joints.velocity / VELOCITY_LSB_RAD_S
         current = self.direction * joints.effort / (self.torque_constant * self.current_lsb_a)
+        plant = self.rig.plant
+        # the encoder itself is read at each READ's instant, from the true angle and rate at this step
+        exact = self.zero + self.direction * plant.joint_angle / POSITION_LSB_RAD
+        rate = self.direction * plant.joint_rate / POSITION_LSB_RAD
         for k, servo in enumerate(self.servos):
-            servo.set_present(round(position[k]), round(velocity[k]), round(current[k]))
+            servo.set_present(round(position[k]), round(velocity[k]), round(current[k]),
+                              position_exact_lsb=exact[k], position_rate_lsb_s=rate[k], at_s=wall_s)
 
-    def step(self, outputs: RigOutputs) -> float:
-        """Handle what is due now, drive the servos' torque, and advance to the next event.
+    def step(self, outputs: RigOutputs, wall_s: float | None = None) -> float:
+        """Handle what is due now and latch the servos' present values; the instant of the next event.
+
+        Args:
+            outputs: where frames and ground truth go.
+            wall_s: the rig's instant now on the servos' clock, s (None: now): from it the encoders are
+                read at each READ's own instant.
 
         Returns:
             The rig's new instant, s.
@@ -160,7 +204,7 @@ class ServoRig:
                 else:
                     rig.tick_clock()
                 event = rig.due()
-            self._update_servos()
+            self._update_servos(wall_s)
             t_next = rig.next_event_time()
         return t_next
 
@@ -175,8 +219,13 @@ class ServoRig:
                 stall passes it, so that each step gets the currents of its own span).
         """
         with self.lock:
-            self.drive_torque(wall_s)
-            self.rig.advance_to(t)
+            start = self.rig.time
+            done = 0.0
+            for share, torque in self._torque_segments(wall_s):
+                done += share
+                self.torque = torque
+                self.rig.set_torque(torque)
+                self.rig.advance_to(start + (t - start) * done if done < 1.0 - 1e-12 else t)
             self.steps += 1
 
     def run(self, outputs: RigOutputs, stop: threading.Event, rate: float = 1.0,
@@ -196,7 +245,7 @@ class ServoRig:
         if on_start is not None:
             on_start()
         while not stop.is_set():
-            t_next = self.step(outputs)
+            t_next = self.step(outputs, pacer.wall_time(self.rig.time) if same_clock else None)
             pacer.wait_until(t_next)
             time.sleep(0)    # let the bus thread have the GIL between two steps, also while catching up
             if stop.is_set():
