@@ -27,6 +27,7 @@ hardware:
     joint_state_rate_hz: 100.0    # /pantilt/joint_states and /sim/ground_truth, >= 100
     diagnostics_period_s: 1.0     # (live) wall time
     torque_dither: false          # read-only; dither the torque onto the amplifiers' grid (docs/hardware.md)
+    torque_dither_hold_s: 0.0     # read-only; shortest hold of a dithered code, s (0: any write)
     frame_id: camera_optical_frame
     rig:                          # pantilt_hw.plant.RigParameters
       m: [2132.0, 79100.0]        # 1/inertia [pan, tilt], rad/s^2 per N.m (the paper's m_1, m_2)

@@ -69,6 +69,7 @@ class DeviceLoop(DriveLoop):
         request_timeout_s: longest wait for the loop's thread to carry out a request, s.
         running: False once the process is shutting down.
         torque_dither: dither the writes onto the driver's grid (see :class:`DriveLoop`).
+        torque_dither_hold_s: the dither's shortest hold of a code, s (see :class:`DriveLoop`).
     """
 
     #: Period of ``recover()`` calls while the driver is faulted, s.
@@ -76,9 +77,11 @@ class DeviceLoop(DriveLoop):
 
     def __init__(self, driver: PanTiltDriver, safety: SafetyLayer, rate_hz: float, outputs: LoopOutputs,
                  log: Log, clock: Callable[[], float] = time.time, request_timeout_s: float = 5.0,
-                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False) -> None:
+                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False,
+                 torque_dither_hold_s: float = 0.0) -> None:
         """Nothing started."""
-        super().__init__(driver, safety, log, running, torque_dither=torque_dither)
+        super().__init__(driver, safety, log, running, torque_dither=torque_dither,
+                         torque_dither_hold_s=torque_dither_hold_s)
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f'rate_hz: a positive rate expected, got {rate_hz!r}')
         self.period_s = 1.0 / rate_hz

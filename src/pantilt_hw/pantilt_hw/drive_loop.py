@@ -75,6 +75,7 @@ class DriveLoop(abc.ABC):
         running: False once the process is shutting down (then an exception in the loop is no error).
         torque_dither: dither the writes onto the driver's ``torque_grid`` (from each enable on; a driver
             without a grid is written as before).
+        torque_dither_hold_s: the dither's shortest hold of a code, s (``TorqueDither.min_hold_s``).
 
     Attributes:
         lock: guards ``safety`` and ``active`` (and, for the simulation, the rig) between the node's
@@ -87,9 +88,11 @@ class DriveLoop(abc.ABC):
     JOIN_TIMEOUT_S = 5.0
 
     def __init__(self, driver: PanTiltDriver, safety: SafetyLayer, log: Log,
-                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False) -> None:
+                 running: Callable[[], bool] = lambda: True, torque_dither: bool = False,
+                 torque_dither_hold_s: float = 0.0) -> None:
         """Nothing started."""
         self.torque_dither = torque_dither
+        self.torque_dither_hold_s = torque_dither_hold_s
         self._dither: TorqueDither | None = None
         self.driver = driver
         self.safety = safety
@@ -182,13 +185,15 @@ class DriveLoop(abc.ABC):
         if dither is None:
             return {'torque_dither': 'on, no grid (continuous torque or not enabled yet)'}
         lsb = ', '.join(f'{1e3 * v:.4g}' for v in dither.grid.lsb_nm)
-        return {'torque_dither': f'on, [{lsb}] mN·m per code'}
+        hold = f', codes held >= {1e3 * dither.min_hold_s:g} ms' if dither.min_hold_s else ''
+        return {'torque_dither': f'on, [{lsb}] mN·m per code{hold}'}
 
     # -- for the loops ------------------------------------------------------------------------------
     def _start_dither(self) -> None:
         """At enable (under ``lock``): a fresh dither on the driver's grid within the torque limit, if on."""
         grid = self.driver.torque_grid if self.torque_dither else None
-        self._dither = None if grid is None else TorqueDither(grid, self.safety.limits.torque_limit)
+        self._dither = None if grid is None else TorqueDither(grid, self.safety.limits.torque_limit,
+                                                              self.torque_dither_hold_s)
 
     def _dithered(self, now: float, torque: np.ndarray, periodic: bool) -> np.ndarray:
         """The torque to write at ``now`` (s): the safety layer's ``torque`` itself, or its dithered code."""

@@ -30,6 +30,9 @@ NODE_PARAMETERS: tuple[ParameterRow, ...] = (
      "write each torque as the code of the amplifiers' grid (servo current or D/A codes) that error feedback "
      'picks, so that the codes average to the command (pantilt_hw.torque_dither); off: the nearest code',
      None, True),
+    ('torque_dither_hold_s', 0.0,
+     'shortest hold of a dithered code, s (0: a new code at any write): fewer changes of code, each of which '
+     "costs the jitter of the bus's latency times one code", (0.0, 0.1), True),
     # safety (pantilt_hw.safety.SafetyLimits)
     ('safety.torque_limit', Parameter.Type.DOUBLE_ARRAY,
      "torque limit [pan, tilt], N·m (unset = the backend's: sim the D/A full scale, dynamixel K_t × Current "
@@ -59,6 +62,7 @@ class HardwareConfig:
         joint_state_rate_hz: joint-state rate, Hz.
         diagnostics_period_s: /diagnostics period (wall time), s.
         torque_dither: dither the torque writes onto the amplifiers' grid (``pantilt_hw.torque_dither``).
+        torque_dither_hold_s: the dither's shortest hold of a code, s.
         limits: the safety limits.
         driver: the backend's own configuration (``SimConfig`` for ``sim``).
     """
@@ -69,6 +73,7 @@ class HardwareConfig:
     driver: Any
     limits: SafetyLimits = field(repr=False)
     torque_dither: bool = False
+    torque_dither_hold_s: float = 0.0
 
 
 def build_config(values: Mapping[str, Any], backend: Backend) -> HardwareConfig:
@@ -99,7 +104,8 @@ def build_config(values: Mapping[str, Any], backend: Backend) -> HardwareConfig:
         raise ConfigError(f'safety.{exc}') from None
     return HardwareConfig(backend=v['backend'], joint_state_rate_hz=v['joint_state_rate_hz'],
                           diagnostics_period_s=v['diagnostics_period_s'], driver=driver, limits=limits,
-                          torque_dither=bool(v.get('torque_dither', False)))
+                          torque_dither=bool(v.get('torque_dither', False)),
+                          torque_dither_hold_s=float(v.get('torque_dither_hold_s', 0.0)))
 
 
 def replace_live(old: HardwareConfig, new: HardwareConfig, backend: Backend) -> HardwareConfig:

@@ -248,11 +248,13 @@ class HardwareNode(GuardedLifecycleNode):
                    outputs: HardwarePublishers) -> DriveLoop:
         if not isinstance(config.driver, SimConfig):
             return DeviceLoop(driver, safety, config.joint_state_rate_hz, outputs, self.get_logger(),
-                              clock=time.time, running=self.context.ok, torque_dither=config.torque_dither)
+                              clock=time.time, running=self.context.ok, torque_dither=config.torque_dither,
+                              torque_dither_hold_s=config.torque_dither_hold_s)
         sim = config.driver
         epoch_s = 0.0 if sim.sim_time else self.get_clock().now().nanoseconds * 1e-9
         return SimulationLoop(driver, safety, sim, outputs, self.get_logger(), epoch_s=epoch_s,
-                              running=self.context.ok, torque_dither=config.torque_dither)
+                              running=self.context.ok, torque_dither=config.torque_dither,
+                              torque_dither_hold_s=config.torque_dither_hold_s)
 
     def _teardown(self) -> None:
         if self.loop is not None:

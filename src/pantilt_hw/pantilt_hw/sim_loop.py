@@ -90,9 +90,10 @@ class SimulationLoop(DriveLoop):
 
     def __init__(self, driver: SimDriver, safety: SafetyLayer, config: SimConfig, outputs: SimOutputs,
                  log: Log, epoch_s: float = 0.0, running: Callable[[], bool] = lambda: True,
-                 torque_dither: bool = False) -> None:
+                 torque_dither: bool = False, torque_dither_hold_s: float = 0.0) -> None:
         """Nothing started."""
-        super().__init__(driver, safety, log, running, torque_dither=torque_dither)
+        super().__init__(driver, safety, log, running, torque_dither=torque_dither,
+                         torque_dither_hold_s=torque_dither_hold_s)
         self.sim_driver = driver
         self.config = config
         self.outputs = outputs

@@ -54,16 +54,33 @@ class TorqueGrid:
 class TorqueDither:
     """The requantiser on an amplifier's grid, fed the drive loop's writes (see the module docstring).
 
+    Each change of code costs, on a real bus, the jitter of its way to the servo (the time the host thinks it
+    was written against the time it acts: USB latency, the emulator's scheduling) times one code. With
+    ``min_hold_s`` the code changes at most that often (the torque wanted meanwhile still counts, averaged
+    over the hold), so fewer changes carry that error; the requantiser's error is paid back over the
+    longer holds.
+
     Args:
         grid: the amplifiers' grid.
         torque_limit: the safety layer's torque limit [pan, tilt], N·m: no code beyond it is written.
+        min_hold_s: shortest time between two changes of code, s (0: a change at any write).
     """
 
-    def __init__(self, grid: TorqueGrid, torque_limit: ArrayLike) -> None:
+    def __init__(self, grid: TorqueGrid, torque_limit: ArrayLike, min_hold_s: float = 0.0) -> None:
         """Set up the requantiser for the grid within the limit."""
+        if not (math.isfinite(min_hold_s) and min_hold_s >= 0.0):
+            raise ValueError(f'min_hold_s: a duration >= 0 s expected, got {min_hold_s!r}')
         self.grid = grid
+        self.min_hold_s = min_hold_s
         self._requantiser = self._build(torque_limit)
+        self._reset_hold()
+
+    def _reset_hold(self) -> None:
         self._wanted = np.zeros(2)
+        self._out = np.zeros(2)
+        self._step_time: float | None = None     # the requantiser's last step, s
+        self._last_time: float | None = None     # the last write, s
+        self._area = np.zeros(2)                 # ∫ wanted dt since the requantiser's last step, N·m·s
 
     def _build(self, torque_limit: ArrayLike) -> ErrorFeedbackRequantiser:
         lsb = np.asarray(self.grid.lsb_nm, dtype=float)
@@ -74,12 +91,12 @@ class TorqueDither:
     def set_limit(self, torque_limit: ArrayLike) -> None:
         """A new torque limit [pan, tilt] (N·m): the grid is cut to it, the accumulated error dropped."""
         self._requantiser = self._build(torque_limit)
-        self._wanted = np.zeros(2)
+        self._reset_hold()
 
     def reset(self) -> None:
         """Forget the accumulated error (at enable, disable and fault: the motors start from zero)."""
         self._requantiser.reset()
-        self._wanted = np.zeros(2)
+        self._reset_hold()
 
     def output(self, now: float, wanted: ArrayLike, periodic: bool) -> np.ndarray:
         """The torque to write now (N·m, on the grid) for the torque wanted from now on (N·m).
@@ -91,10 +108,23 @@ class TorqueDither:
                 between two cycles.
         """
         wanted = np.asarray(wanted, dtype=float)
-        out = self._requantiser.step(now, self._wanted, wanted, periodic)
+        if self._last_time is not None:
+            self._area = self._area + self._wanted * max(0.0, now - self._last_time)
+        self._last_time = now if self._last_time is None else max(self._last_time, now)
         self._wanted = wanted.copy()
         off = wanted == 0.0
+        step = self._step_time
+        due = step is None or now - step >= self.min_hold_s - 1e-9
+        if due or off.any():
+            held = self._area / (now - step) if step is not None and now > step else wanted
+            # with a hold, the requantiser's steps are its periods (their intervals set its expected hold)
+            out = self._requantiser.step(now, held, wanted, periodic if self.min_hold_s == 0.0 else due)
+            self._step_time = now
+            self._area = np.zeros(2)
+            self._out = out
+        out = self._out
         if off.any():
             self._requantiser.zero(off)
             out = np.where(off, 0.0, out)
-        return out
+            self._out = out
+        return out.copy()
