@@ -55,6 +55,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument('--preset', action='append', default=[], metavar='NAME',
                        help='a disturbance preset of ros2_ws/config/disturbance/ (e.g. yaw-0.5) or a path')
     group.add_argument('--no-disturbance', action='store_true', help='leave the base still')
+    group.add_argument('--torque-dither', choices=('auto', 'on', 'off'), default='auto',
+                       help="the hardware node's torque_dither (auto: on with the ASC, the default "
+                            'controller, whose D/A modulator it replaces; off with the AVC and --identify; '
+                            'docs/hardware.md)')
     group.add_argument('--identify', type=Path, metavar='OUT.yaml',
                        help="identify the AVC's secondary path through the bus (the identify node in the "
                             "controller's place, the base still) and write the model file")
@@ -98,8 +102,11 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
                       thread_priority=priority),
         tracker_node(extra_params=args.tracker_params, thread_priority=priority),
     ]
+    dither = args.torque_dither == 'on' or (
+        args.torque_dither == 'auto' and args.identify is None and args.controller in (None, 'asc'))
     nodes[1] = _with_arguments(nodes[1], '-p', f'dynamixel.port:={args.link}', '-p',
-                               f'dynamixel.baud_rate:={args.baud}', '-p', 'autostart:=false')
+                               f'dynamixel.baud_rate:={args.baud}', '-p', 'autostart:=false',
+                               '-p', f'torque_dither:={str(dither).lower()}')
     if args.identify is not None:
         out = args.identify.resolve()
         if out.exists():

@@ -12,6 +12,7 @@ disturbance:
 rig:
   backend: dynamixel-emulated
   joint_state_rate_hz: 200.0
+  torque_dither: true                # the hardware node dithers onto the Goal Current codes (docs/hardware.md)
   m: [102.9, 104.8]
   friction: 4.77
   actuator_lag_s: 0.001
@@ -29,10 +30,11 @@ controller:
   params:
     m_hat0: [102.9, 104.8]            # the rig's nominal 1/inertia, rad/s^2 per N.m
     m_lower: [30.0, 30.0]
+    sliding_lambda: 1.0               # stiffer at low frequency: a torque bias of 0.4 % of a code cost 28 dB
+    constant_q_ratio: 10.0            # with lambda 0.5 and ratio 1 (docs/hardware.md, third series)
     eta: 3.0                          # docs/hardware.md, "Controllers on the Dynamixel rig"
     model_damping: 4.77
     model_actuator_lag_s: 0.001
-    dac_bits: 12                      # the servo's Goal Current grid: 4.795 mN.m per code
-    dac_full_scale: [9.820605, 9.820605]
+    dac_bits: 0                       # no modulator here: the hardware node dithers where it writes
     torque_limit: [5.7, 5.7]
     inner_feedforward: true           # as ros2_ws/config/hil/controller.yaml

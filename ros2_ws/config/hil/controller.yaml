@@ -9,9 +9,16 @@ controller:
       eta: 3.0                        # the gear friction (b = 4.77 1/s) wants twice the default's loop gain
       model_damping: 4.77             # 1/s
       model_actuator_lag_s: 0.001     # s, the servo's current loop
-      # the servo's Goal Current codes: K_t x 2.69 mA = 4.795 mN.m, a 12-bit grid of full scale 2048 codes
-      dac_bits: 12
-      dac_full_scale: [9.820605, 9.820605]
+      # No D/A modulator in the controller: the hardware node dithers the torque onto the servos' Goal Current
+      # codes (4.795 mN.m each) where it writes them (torque_dither, which hil.py turns on with the ASC). The
+      # controller's modulator could not know when its codes reach the bus: 26 dB on the live graph against
+      # 53 dB with the hardware's dither (docs/hardware.md, third series).
+      dac_bits: 0
+      # The ASC's stiffness below the tone is eta*lambda/phi (1.5 1/s^2 with lambda 0.5): a torque error of
+      # 0.02 mN.m that wanders over seconds (0.4 % of a code) cost it 28 dB in-process. lambda 1 and the
+      # constant basis term adapting 10 times faster: 46 dB with that error, 56.4 dB without it.
+      sliding_lambda: 1.0
+      constant_q_ratio: 10.0
       torque_limit: [5.7, 5.7]        # N.m
       # the d-hat term follows the basis at 200 Hz between frames: a lost or late frame (the live loop loses
       # some) holds only the feedback terms (in-process, 3 lost frames: 45 dB instead of 28.5; docs/hardware.md)

@@ -5,6 +5,8 @@ hardware:
   ros__parameters:
     backend: dynamixel            # read-only
     autostart: false              # hil.py configures and activates it once the bus is there
+    # torque_dither (read-only): set by hil.py (--torque-dither: on with the ASC) and by the scenarios
+    # (rig.torque_dither); on real servos too, with the ASC (docs/hardware.md, third series)
     joint_state_rate_hz: 200.0    # one GroupSyncRead + one GroupSyncWrite per sample
     dynamixel:
       baud_rate: 1000000

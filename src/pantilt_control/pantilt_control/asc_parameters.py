@@ -94,7 +94,10 @@ class AscParameters:
         freq_max_gap_s: a hole longer than this in the estimator's samples (a target loss and its re-lock
             transient) restarts its window, s; the basis keeps its frequencies until the window has
             refilled ``freq_min_span_s``.
-        constant_q_ratio: the constant basis term adapts at this share of ``q_inv``, 1 (0 < ratio ≤ 1).
+        constant_q_ratio: the constant basis term adapts at this multiple of ``q_inv``, 1 (0 < ratio ≤ 20;
+            Q of eq. 17 per term, which the paper leaves open). Above 1 it is integral action against a
+            torque error that wanders at low frequency: on the Dynamixel rig, whose servo codes the hardware
+            dithers, 10 with λ = 1 (docs/hardware.md, third series); 30 oscillated there.
             Its law is an integrator on s, whose waterbed lifts the broadband band 0.15–0.8 Hz: on the
             sea state (1° RMS) a full-rate constant costs 0.4 dB against ŵ frozen, 0.3 of it 0.1 dB, but
             0.3 leaves a slow transient after a re-lock (occlusion scenario 40 dB instead of 61 dB) and 0.1
@@ -233,8 +236,8 @@ class AscParameters:
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise AscError(f'{name}: must be an integer >= 1, got {value!r}')
         ratio = self.constant_q_ratio
-        if not (isinstance(ratio, int | float) and math.isfinite(ratio) and 0.0 < ratio <= 1.0):
-            raise AscError(f'constant_q_ratio: must be in (0, 1], got {ratio!r}')
+        if not (isinstance(ratio, int | float) and math.isfinite(ratio) and 0.0 < ratio <= 20.0):
+            raise AscError(f"constant_q_ratio: must be in (0, 20], got {ratio!r}")
         if self.n_terms % 2 == 0:
             raise AscError(f'n_terms: must be odd (a constant plus cosine/sine pairs), got {self.n_terms}')
         for name in ('adapt_weights', 'adapt_mass', 'warm_start', 'inner_feedforward'):

@@ -367,7 +367,7 @@ def test_paper_gains_are_unstable_at_10_hz_with_one_frame_delay_and_defaults_are
         ({'relock_timeout_s': -1.0}, 'relock_timeout_s'),
         ({'gap_frames': 1.0}, 'gap_frames'),
         ({'constant_q_ratio': 0.0}, 'constant_q_ratio'),
-        ({'constant_q_ratio': 1.5}, 'constant_q_ratio'),
+        ({'constant_q_ratio': 25.0}, 'constant_q_ratio'),
         ({'freq_min_persistence': 0}, 'freq_min_persistence'),
         ({'freq_min_purity_db': -3.0}, 'min_purity_db'),
         ({'freq_max_incoherence': 0.0}, 'max_incoherence'),
