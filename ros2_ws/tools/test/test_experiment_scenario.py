@@ -88,6 +88,8 @@ def test_defaults_fill_what_is_left_out():
         ('rig.joint_state_rate_hz', 0, 'rig.joint_state_rate_hz', '> 0 Hz'),
         ('rig.backend', 'dynamixel', 'rig.backend', 'one of sim, dynamixel-emulated'),
         ('rig.backend', 3, 'rig.backend', 'a string expected'),
+        ('rig.torque_dither', 'yes', 'rig.torque_dither', 'expected'),
+        ('rig.torque_dither_hold_s', 0.5, 'rig.torque_dither_hold_s', 'a duration in [0, 0.1] s expected'),
         ('camera.rate_hz', 0, 'camera.rate_hz', '> 0 Hz'),
         ('camera.delay_frames', -1, 'camera.delay_frames', '≥ 0'),
         ('camera.focal_px', -800, 'camera.focal_px', 'positive'),
@@ -132,6 +134,16 @@ def test_rig_backend_is_kept_and_round_trips(backend):
     scenario = scenario_from_mapping(with_change('rig.backend', backend))
     assert scenario.rig_backend == backend
     assert scenario_from_mapping(scenario.to_mapping()).rig_backend == backend
+
+
+def test_torque_dither_and_its_hold_are_kept_and_round_trip():
+    doc = with_change('rig.torque_dither', True)
+    doc['rig']['torque_dither_hold_s'] = 0.01
+    scenario = scenario_from_mapping(doc)
+    assert scenario.torque_dither and scenario.torque_dither_hold_s == 0.01
+    again = scenario_from_mapping(scenario.to_mapping())
+    assert again.torque_dither and again.torque_dither_hold_s == 0.01
+    assert not scenario_from_mapping(with_change('rig.backend', 'sim')).torque_dither
 
 
 def test_off_controller_takes_no_parameters():

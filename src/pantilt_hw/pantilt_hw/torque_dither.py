@@ -115,7 +115,7 @@ class TorqueDither:
         off = wanted == 0.0
         step = self._step_time
         due = step is None or now - step >= self.min_hold_s - 1e-9
-        if due or off.any():
+        if due:
             held = self._area / (now - step) if step is not None and now > step else wanted
             # with a hold, the requantiser's steps are its periods (their intervals set its expected hold)
             out = self._requantiser.step(now, held, wanted, periodic if self.min_hold_s == 0.0 else due)

@@ -57,3 +57,20 @@ def test_a_grid_that_is_not_one_is_refused(kwargs):
     fields = dict(lsb_nm=(0.1, 0.1), code_min=(-1, -1), code_max=(1, 1)) | kwargs
     with pytest.raises(ValueError):
         TorqueGrid(**fields)
+
+
+def test_a_minimum_hold_changes_codes_less_often_and_still_averages_to_the_command():
+    dither = TorqueDither(GRID, (1.0, 1.0), min_hold_s=0.02)
+    t, times, outs = 0.0, [], []
+    for k in range(800):
+        t += 0.005
+        wanted = [0.1234 + 0.002 * math.sin(k / 50.0), 0.0]        # a command that moves under the hold
+        times.append(t)
+        outs.append(dither.output(t, wanted, periodic=True))
+    outs = np.asarray(outs)
+    changes = np.flatnonzero(np.diff(outs[:, 0]) != 0.0)
+    assert np.diff(times)[0] * np.diff(changes).min() >= 0.02 - 1e-9    # never two changes within 20 ms
+    commanded = 0.1234 + 0.002 * np.sin(np.arange(800) / 50.0)
+    assert abs(outs[:, 0].mean() - commanded.mean()) < 2e-4               # 2 % of a code
+    with pytest.raises(ValueError, match='min_hold_s'):
+        TorqueDither(GRID, (1.0, 1.0), min_hold_s=-1.0)

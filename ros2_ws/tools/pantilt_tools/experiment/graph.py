@@ -110,6 +110,7 @@ def hardware_parameters(scenario: Scenario) -> dict[str, Any]:
         'seed': scenario.seed,
         'joint_state_rate_hz': scenario.joint_state_rate_hz,
         'torque_dither': scenario.torque_dither,
+        'torque_dither_hold_s': scenario.torque_dither_hold_s,
         # Lock-step pauses the simulation at every sample, so commands only land on sample instants: one
         # exact ZOH step per joint-state period gives the same trajectory as 1 ms steps (and as the
         # in-process harness, which steps from event to event) at a tenth of the simulation thread's work.
@@ -149,6 +150,7 @@ def dynamixel_hardware_parameters(scenario: Scenario, port: str | Path) -> dict[
         'backend': 'dynamixel',
         'joint_state_rate_hz': scenario.joint_state_rate_hz,
         'torque_dither': scenario.torque_dither,
+        'torque_dither_hold_s': scenario.torque_dither_hold_s,
         'dynamixel': {
             'port': str(port), 'baud_rate': HIL_BAUD, 'ids': list(HIL_IDS), 'model': 'auto',
             'zero_offset_rad': [HIL_ZERO_POSITION_LSB * POSITION_LSB_RAD] * 2,

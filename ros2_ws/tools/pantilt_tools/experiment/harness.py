@@ -70,6 +70,7 @@ class LoopConfig:
         joint_state_rate_hz: RVDT sampling rate = inner-loop rate, Hz.
         torque_dither: every torque goes through the hardware node's dither onto the rig's grid
             (:class:`pantilt_hw.torque_dither.TorqueDither`, as the drive loop writes it) before the plant.
+        torque_dither_hold_s: the dither's shortest hold of a code, s.
         off_s: duration of the control-off phase (zero torque), s.
         on_s: duration of the control-on phase, s.
         occlusions: windows ``(start_s, end_s)`` in which the target is hidden.
@@ -89,6 +90,7 @@ class LoopConfig:
     delay_frames: int = 1
     joint_state_rate_hz: float = 100.0
     torque_dither: bool = False
+    torque_dither_hold_s: float = 0.0
     off_s: float = 30.0
     on_s: float = 90.0
     occlusions: tuple[tuple[float, float], ...] = ()
@@ -260,7 +262,7 @@ def simulate(
             tick_now = tick
 
     grid = plant.torque_grid if config.torque_dither else None
-    dither = None if grid is None else TorqueDither(grid, (math.inf, math.inf))
+    dither = None if grid is None else TorqueDither(grid, (math.inf, math.inf), config.torque_dither_hold_s)
 
     def apply(torque: np.ndarray, periodic: bool = False) -> None:
         if dither is not None:

@@ -76,6 +76,7 @@ def loop_config(scenario: Scenario) -> LoopConfig:
         delay_frames=camera.delay_frames,
         joint_state_rate_hz=scenario.joint_state_rate_hz,
         torque_dither=scenario.torque_dither,
+        torque_dither_hold_s=scenario.torque_dither_hold_s,
         off_s=scenario.phases.off_s,
         on_s=scenario.phases.on_s,
         occlusions=camera.occlusions,

@@ -240,6 +240,7 @@ class Scenario:
         joint_state_rate_hz: RVDT sampling rate = inner-loop rate, Hz.
         torque_dither: the hardware's torque writes dithered onto the amplifiers' grid (``rig.torque_dither``,
             the hardware node's ``torque_dither``; in-process the same dither before the plant).
+        torque_dither_hold_s: the dither's shortest hold of a code, s (``rig.torque_dither_hold_s``).
         camera: camera and vision-loop settings.
         controller: controller choice and parameters.
         tracker: overrides of the tracker's parameters (``TrackerParameters`` fields).
@@ -257,6 +258,7 @@ class Scenario:
     rig_backend: str = 'sim'
     joint_state_rate_hz: float = 100.0
     torque_dither: bool = False
+    torque_dither_hold_s: float = 0.0
     camera: CameraSection = field(default_factory=CameraSection)
     controller: ControllerSection = field(default_factory=ControllerSection)
     tracker: Mapping[str, Any] = field(default_factory=dict)
@@ -282,6 +284,8 @@ class Scenario:
         rig['joint_state_rate_hz'] = self.joint_state_rate_hz
         if self.torque_dither:
             rig['torque_dither'] = True
+        if self.torque_dither_hold_s:
+            rig['torque_dither_hold_s'] = self.torque_dither_hold_s
         if self.rig_backend != 'sim':
             rig['backend'] = self.rig_backend
         return {
@@ -340,10 +344,14 @@ def _disturbance(value: Any, path: str, base_dir: str) -> Disturbance:
 RIG_BACKENDS = ('sim', 'dynamixel-emulated')
 
 
-def _rig(value: Any, path: str) -> tuple[RigParameters, float, str, bool]:
+def _rig(value: Any, path: str) -> tuple[RigParameters, float, str, bool, float]:
     mapping = dict(expect_mapping(value, path))
     backend = coerce(mapping.pop('backend', 'sim'), str, join(path, 'backend'))
     dither = coerce(mapping.pop('torque_dither', False), bool, join(path, 'torque_dither'))
+    hold = coerce(mapping.pop('torque_dither_hold_s', 0.0), float, join(path, 'torque_dither_hold_s'))
+    if not (math.isfinite(hold) and 0.0 <= hold <= 0.1):
+        raise ScenarioError(join(path, 'torque_dither_hold_s'),
+                            f'a duration in [0, 0.1] s expected, got {hold!r}')
     if backend not in RIG_BACKENDS:
         raise ScenarioError(join(path, 'backend'),
                             f'one of {", ".join(RIG_BACKENDS)} expected, got {backend!r}')
@@ -354,7 +362,7 @@ def _rig(value: Any, path: str) -> tuple[RigParameters, float, str, bool]:
             raise ScenarioError(
                 join(path, 'joint_state_rate_hz'), f'a finite rate > 0 Hz expected, got {rate!r}'
             )
-    return build_dataclass(RigParameters, mapping, path), rate, backend, dither
+    return build_dataclass(RigParameters, mapping, path), rate, backend, dither, hold
 
 
 def _camera(value: Any, path: str) -> CameraSection:
@@ -430,7 +438,7 @@ def scenario_from_mapping(data: Any, source: str = '') -> Scenario:
     seed = coerce(mapping.get('seed', 0), int, 'seed')
     if seed < 0:
         raise ScenarioError('seed', f'≥ 0 expected, got {seed}')
-    rig, js_rate, rig_backend, torque_dither = _rig(mapping.get('rig'), 'rig')
+    rig, js_rate, rig_backend, torque_dither, dither_hold = _rig(mapping.get('rig'), 'rig')
     return Scenario(
         name=name,
         seed=seed,
@@ -442,6 +450,7 @@ def scenario_from_mapping(data: Any, source: str = '') -> Scenario:
         rig=rig,
         rig_backend=rig_backend,
         torque_dither=torque_dither,
+        torque_dither_hold_s=dither_hold,
         joint_state_rate_hz=js_rate,
         camera=_camera(mapping.get('camera'), 'camera'),
         controller=_controller(mapping.get('controller'), 'controller',
