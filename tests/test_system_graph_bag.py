@@ -41,6 +41,11 @@ def test_a_graph_run_with_a_bag_records_and_scores_the_whole_run(tmp_path: Path)
     assert stamps[-1] >= total - 0.05
     assert np.diff(stamps).max() < 0.05   # no stretch of the run missing (ground truth at 100 Hz)
     in_process = run_in_process(scenario)
+    # on a mismatch, say what the nodes counted (a flake of 38.4 against 52.2 dB once in CI, 2026-12-18)
+    counters = {node: {k: v for k, v in values.items() if any(w in k for w in ('late', 'missed', 'lockstep',
+                                                                               'stale', 'dropped', 'lost'))}
+                for node, values in graph.diagnostics.items()}
     for name, axis in in_process.score.axes.items():
         if axis.excited:
-            assert graph.score.axes[name].attenuation_db == pytest.approx(axis.attenuation_db, abs=1.0), name
+            assert graph.score.axes[name].attenuation_db == pytest.approx(axis.attenuation_db, abs=1.0), (
+                f'{name}: the nodes counted {counters}')
