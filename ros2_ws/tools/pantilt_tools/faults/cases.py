@@ -250,6 +250,10 @@ def kill_disturbance(session: LoopSession, relock: bool = True) -> CaseResult:
     return result
 
 
+#: Time between two malformed messages of a batch, s.
+PAYLOAD_GAP_S = 0.05
+
+
 # -- malformed input --------------------------------------------------------------------------------------
 def malformed(session: LoopSession, relock: bool = False) -> list[CaseResult]:
     """Every malformed batch of :mod:`inputs` on its topic; each counted, no node dies."""
@@ -266,7 +270,9 @@ def malformed(session: LoopSession, relock: bool = False) -> list[CaseResult]:
         t0 = time.time()
         for payload in batch.payloads(t0):
             probe.publish_raw(batch.topic, batch.msgtype, payload)
-            probe.collect(0.02)
+            # the readers keep the last 5 (sensor-data QoS) beside the loop's own messages (camera_info at
+            # 10 Hz): 20 ms apart, a reader stalled 100 ms on a loaded machine lost 2 of 5 (CI, 2026-12-18)
+            probe.collect(PAYLOAD_GAP_S)
         expected = batch.expected
 
         def counted(start: dict = start, batch: inputs.Batch = batch, expected: int = expected) -> bool:
