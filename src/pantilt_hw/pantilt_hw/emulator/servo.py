@@ -128,7 +128,7 @@ class EmulatedServo:
         self._tripped = False
         self._last_instruction_s = clock()
         self._drive_changes: deque[tuple[float, int]] = deque(maxlen=4096)   # (from when, current)
-        self._drive_from: float | None = None                     # the last take_mean_drive_lsb's end
+        self._drive_from: float | None = None                     # the last take_drive_segments' end
         self._reset_ram()
         self._turn_base = None  # the first set_present fixes the turn the servo powered on in
 
@@ -302,11 +302,15 @@ class EmulatedServo:
         cycle, far below a millisecond), not from the physics thread's next step.
         """
         with self._lock:
-            now = self._clock() if now is None else now
-            value = self._drive_lsb()
-            changes = self._drive_changes
-            if not changes or changes[-1][1] != value:
-                changes.append((max(now, changes[-1][0]) if changes else now, value))
+            self._record_drive(self._clock() if now is None else now)
+
+    def _record_drive(self, now: float) -> int:
+        """Append the current driven now as a change at ``now`` when it differs from the last; return it."""
+        value = self._drive_lsb()
+        changes = self._drive_changes
+        if not changes or changes[-1][1] != value:
+            changes.append((max(now, changes[-1][0]) if changes else now, value))
+        return value
 
     def take_drive_segments(self, until: float | None = None) -> list[tuple[float, float]]:
         """The currents driven from the last call to ``until`` (its clock; default now), in order.
@@ -319,10 +323,8 @@ class EmulatedServo:
         with self._lock:
             now = self._clock()
             end = now if until is None else until
-            value = self._drive_lsb()
+            value = self._record_drive(now)
             changes = self._drive_changes
-            if not changes or changes[-1][1] != value:
-                changes.append((max(now, changes[-1][0]) if changes else now, value))
             start, self._drive_from = self._drive_from, end
             if start is None or end <= start:
                 held = changes[0][1]

@@ -140,24 +140,14 @@ class ServoRig:
             self._update_servos()
 
     # -- one step -----------------------------------------------------------------------------------
-    def drive_torque(self, until: float | None = None) -> np.ndarray:
-        """The mean joint torque the servos drove since the last call [pan, tilt], N·m (applied to the plant).
-
-        Args:
-            until: the end of the step on the servos' clock (s); None: now.
-        """
-        segments = self._torque_segments(until)
-        self.torque = sum((share * torque for share, torque in segments), np.zeros(2))
-        self.rig.set_torque(self.torque)
-        return self.torque
-
     def _torque_segments(self, until: float | None) -> list[tuple[float, np.ndarray]]:
         """(share of the step, joint torque [pan, tilt] N·m) per stretch both servos' currents held."""
         # the bus thread judges the Bus Watchdog (EmulatedBus), not this one: see drive_current_lsb
         per_servo = [s.take_drive_segments(until) for s in self.servos]
         scale = self.direction * self.torque_constant * self.current_lsb_a
-        edges = sorted({0.0, 1.0, *(float(np.cumsum([d for d, _ in segs])[i])
-                                     for segs in per_servo for i in range(len(segs) - 1))})
+        edges = {0.0, 1.0}
+        for segments in per_servo:
+            edges.update(itertools.accumulate(share for share, _ in segments[:-1]))
         # the step's stretches on a grid of 1/SUBSTEPS of it: the plant's exact steps stay few distinct ones
         grid = sorted({round(e * SUBSTEPS) for e in edges})
         out = []
@@ -209,9 +199,10 @@ class ServoRig:
         return t_next
 
     def advance_to(self, t: float, wall_s: float | None = None) -> None:
-        """Integrate the rig up to ``t`` (s) with the mean torque the servos drove meanwhile.
+        """Integrate the rig up to ``t`` (s), stretch by stretch with the torque the servos drove meanwhile.
 
-        Called when the step has passed, so the servos' currents over it are known.
+        Called when the step has passed, so the servos' currents over it are known; ``torque`` is then the
+        last stretch's.
 
         Args:
             t: the rig's time at the end of the step, s.
