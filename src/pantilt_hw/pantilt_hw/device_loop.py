@@ -12,7 +12,9 @@ Every cycle: ``read_state()`` → the sample out (stamp = the sample's ``stamp_s
 active. A command that arrives between two cycles is also written at once (the safety layer's output for
 the last sample's position), not a cycle later: a controller in another process answers each sample a
 millisecond or two after it goes out, and holding its answer to the next cycle would add a whole period
-(5 ms at 200 Hz) to the loop's delay (``commands_written_at_once`` counts these writes).
+(5 ms at 200 Hz) to the loop's delay (``commands_written_at_once`` counts these writes). With
+``torque_dither`` each write's code is chosen at ``now`` and tells the dither, once written, how much
+later it left (``TorqueDither.written``): the servos held the code before meanwhile.
 
 A ``DriverError``, or a fault the driver latched itself, turns the torque off (the driver's
 ``set_fault``) and stops the writing; the loop then leaves the device alone but for ``recover()`` about
@@ -299,6 +301,7 @@ class DeviceLoop(DriveLoop):
         except Exception as exc:
             self._fault(_reason(exc))
             return
+        self._written(self._clock() - now)
         self.commands_written_at_once += 1
         if driver.state is DriverState.FAULT:
             self._fault(driver.fault or 'fault latched by the driver')
@@ -340,6 +343,7 @@ class DeviceLoop(DriveLoop):
         except Exception as exc:
             self._fault(_reason(exc))
             return
+        self._written(self._clock() - now)   # the code acted from here, not from now: the dither owes it
         if driver.state is DriverState.FAULT:
             self._fault(driver.fault or 'fault latched by the driver')
 

@@ -200,6 +200,12 @@ class DriveLoop(abc.ABC):
         dither = self._dither
         return torque if dither is None else dither.output(now, torque, periodic)
 
+    def _written(self, delay_s: float) -> None:
+        """The last dithered write left ``delay_s`` (s) after its ``now`` (``TorqueDither.written``)."""
+        with self.lock:
+            if self._dither is not None:
+                self._dither.written(delay_s)
+
     def _start_thread(self, name: str) -> None:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run_guarded, name=name, daemon=True)

@@ -78,6 +78,8 @@ class TorqueDither:
     def _reset_hold(self) -> None:
         self._wanted = np.zeros(2)
         self._out = np.zeros(2)
+        self._before = np.zeros(2)               # the output before the last write's, N·m
+        self._off = np.ones(2, dtype=bool)       # the last write's axes wanted exactly zero
         self._step_time: float | None = None     # the requantiser's last step, s
         self._last_time: float | None = None     # the last write, s
         self._area = np.zeros(2)                 # ∫ wanted dt since the requantiser's last step, N·m·s
@@ -108,11 +110,13 @@ class TorqueDither:
                 between two cycles.
         """
         wanted = np.asarray(wanted, dtype=float)
+        self._before = self._out.copy()
         if self._last_time is not None:
             self._area = self._area + self._wanted * max(0.0, now - self._last_time)
         self._last_time = now if self._last_time is None else max(self._last_time, now)
         self._wanted = wanted.copy()
         off = wanted == 0.0
+        self._off = off
         step = self._step_time
         due = step is None or now - step >= self.min_hold_s - 1e-9
         if due:
@@ -128,3 +132,16 @@ class TorqueDither:
             out = np.where(off, 0.0, out)
             self._out = out
         return out.copy()
+
+    def written(self, delay_s: float) -> None:
+        """The last :meth:`output` reached the bus ``delay_s`` (s) after its ``now``: account for it.
+
+        Between the instant a write is decided and the instant its bytes leave (the packet built, the
+        thread preempted or waiting for the GIL: on the HIL graph 0.3 ms median, 1–2 ms at p90, up to 15 ms;
+        docs/hardware.md) the servos still hold the code before. That torque, (before − new)·delay, is
+        owed to the requantiser and paid back by the next writes; an axis wanted exactly zero owes nothing.
+        """
+        if not (math.isfinite(delay_s) and delay_s > 0.0):
+            return
+        owed = np.where(self._off, 0.0, (self._out - self._before) * delay_s)
+        self._requantiser.add_error(owed)

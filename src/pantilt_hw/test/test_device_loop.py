@@ -260,7 +260,9 @@ def test_torque_dither_writes_codes_that_average_to_the_command_within_the_limit
         spans = np.diff(np.r_[times, time.time()])
         mean = (torques * spans[:, None]).sum(axis=0) / spans.sum()
         if dither:
-            assert set(np.round(torques[:, 0] / 0.01).astype(int)) == {12, 13}
+            # after the first writes (which pay back how late the step from code 0 left: written()),
+            # the two codes around the command
+            assert set(np.round(torques[10:, 0] / 0.01).astype(int)) == {12, 13}
             assert mean[0] == pytest.approx(0.1234, abs=1e-3)          # 10 % of a code
             assert torques[:, 1].min() >= -0.055                       # never beyond the limit: 0.05
             assert loop.diagnostics()['torque_dither'] == 'on, [10, 10] mN·m per code'

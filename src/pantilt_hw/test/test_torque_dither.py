@@ -74,3 +74,43 @@ def test_a_minimum_hold_changes_codes_less_often_and_still_averages_to_the_comma
     assert abs(outs[:, 0].mean() - commanded.mean()) < 2e-4               # 2 % of a code
     with pytest.raises(ValueError, match='min_hold_s'):
         TorqueDither(GRID, (1.0, 1.0), min_hold_s=-1.0)
+
+
+def _effective_mean(delay_up_s: float, tell: bool) -> np.ndarray:
+    """Mean torque the servos held when each raised code leaves ``delay_up_s`` after its decision."""
+    dither = TorqueDither(GRID, (1.0, 1.0))
+    wanted = np.array([0.123, -0.0555])
+    starts, codes = [], []
+    before = np.zeros(2)
+    for k in range(1, 2001):
+        t = 0.005 * k
+        out = dither.output(t, wanted, periodic=True)
+        delay = np.where(out > before, delay_up_s, 0.0)       # only a rise is late (one delay per write)
+        late = float(delay.max())
+        if tell:
+            dither.written(late)
+        starts.append(t + late)
+        codes.append(out)
+        before = out
+    starts, codes = np.asarray(starts), np.asarray(codes)
+    spans = np.diff(np.r_[starts, 0.005 * 2001])
+    return (codes * spans[:, None]).sum(axis=0) / spans.sum() - wanted
+
+
+def test_a_write_that_leaves_late_is_paid_back_once_the_loop_says_how_late():
+    # The servos hold the code before until the bytes leave. A delay that falls on the rises alone (a
+    # thread preempted only then) biases the torque low unless the dither is told (written()).
+    untold = _effective_mean(0.0015, tell=False)
+    told = _effective_mean(0.0015, tell=True)
+    assert np.all(np.abs(untold) > [5e-4, 5e-4])                     # 2.5-5 % of a code off
+    assert np.all(np.abs(told) <= [1e-4, 2e-4])                      # 1 % of a code
+
+
+def test_an_axis_wanted_zero_owes_nothing_for_a_late_write():
+    dither = TorqueDither(GRID, (1.0, 1.0))
+    dither.output(0.005, [0.123, 0.0], periodic=True)
+    dither.written(0.004)
+    out = [dither.output(0.005 * k, [0.123, 0.0], periodic=True) for k in range(2, 50)]
+    assert all(o[1] == 0.0 for o in out)
+    dither.written(float('nan'))                                     # nothing known: nothing owed
+    dither.written(-1.0)

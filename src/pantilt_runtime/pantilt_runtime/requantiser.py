@@ -58,6 +58,14 @@ class ErrorFeedbackRequantiser:
         self._error = np.where(axes, 0.0, self._error)
         self._out = np.where(axes, 0.0, self._out)
 
+    def add_error(self, impulse: ArrayLike) -> None:
+        """Add ``impulse`` (N·m·s per axis) to the error to pay back: torque held that ``step`` did not see.
+
+        For an output that took effect later than the ``now`` of its step: the output before it was held
+        that much longer (:meth:`pantilt_hw.torque_dither.TorqueDither.written`).
+        """
+        self._error = self._error + np.asarray(impulse, dtype=float)
+
     @property
     def periodic_time(self) -> float | None:
         """Time of the last periodic call, s (None before the first)."""
