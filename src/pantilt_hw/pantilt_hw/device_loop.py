@@ -14,7 +14,9 @@ the last sample's position), not a cycle later: a controller in another process 
 millisecond or two after it goes out, and holding its answer to the next cycle would add a whole period
 (5 ms at 200 Hz) to the loop's delay (``commands_written_at_once`` counts these writes). With
 ``torque_dither`` each write's code is chosen at ``now`` and tells the dither, once written, how much
-later it left (``TorqueDither.written``): the servos held the code before meanwhile.
+later it left (``TorqueDither.written``): the servos held the code before meanwhile. How late the cycles
+start and how long writes take to leave (median / p99 / max over the last ``TIMING_WINDOW``) are on
+``/diagnostics`` (``cycle_late_ms``, ``write_delay_ms``): the host's share of the torque path's timing.
 
 A ``DriverError``, or a fault the driver latched itself, turns the torque off (the driver's
 ``set_fault``) and stops the writing; the loop then leaves the device alone but for ``recover()`` about
@@ -32,11 +34,21 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from pantilt_hw.drive_loop import DriveLoop, Log, LoopOutputs, stamp_ns
 from pantilt_hw.drivers.base import DriverError, DriverState, PanTiltDriver
 from pantilt_hw.safety import SafetyLayer, WatchdogEvent
 
 __all__ = ['DeviceLoop']
+
+
+def _spread_ms(values: deque[float]) -> str:
+    """'median / p99 / max' of durations (s) in ms, or 'n/a' before the first."""
+    if not values:
+        return 'n/a'
+    a = np.asarray(list(values)) * 1e3
+    return f'{np.median(a):.2f} / {np.percentile(a, 99):.2f} / {a.max():.2f}'
 
 
 def _reason(exc: Exception) -> str:
@@ -76,6 +88,8 @@ class DeviceLoop(DriveLoop):
 
     #: Period of ``recover()`` calls while the driver is faulted, s.
     RECOVER_PERIOD_S = 1.0
+    #: Cycles and writes over which ``cycle_late_ms`` and ``write_delay_ms`` are taken (10 s at 200 Hz).
+    TIMING_WINDOW = 2000
 
     def __init__(self, driver: PanTiltDriver, safety: SafetyLayer, rate_hz: float, outputs: LoopOutputs,
                  log: Log, clock: Callable[[], float] = time.time, request_timeout_s: float = 5.0,
@@ -103,6 +117,8 @@ class DeviceLoop(DriveLoop):
         self._last_position: Any = None
         self._command_waiting = False
         self.commands_written_at_once = 0
+        self._cycle_late: deque[float] = deque(maxlen=self.TIMING_WINDOW)    # s, per cycle
+        self._write_delay: deque[float] = deque(maxlen=self.TIMING_WINDOW)   # s, per write
         self._next_recover = math.inf
         self._rate_mark: tuple[float, int] | None = None
 
@@ -176,7 +192,9 @@ class DeviceLoop(DriveLoop):
             'joint_state_rate_hz_measured': round(rate, 1), 'joint_states_published': self.samples,
             'stale_samples': self.stale_samples, 'cycle_overruns': self.overruns, 'faults': self.faults,
             'last_fault': self.last_fault or 'none', 'recover_attempts': self.recover_attempts,
-            'commands_written_at_once': self.commands_written_at_once, **self.dither_diagnostics()}
+            'commands_written_at_once': self.commands_written_at_once,
+            'cycle_late_ms': _spread_ms(self._cycle_late), 'write_delay_ms': _spread_ms(self._write_delay),
+            **self.dither_diagnostics()}
 
     def _call(self, name: str, action: Callable[[], None], undo: Callable[[], None] | None) -> None:
         thread = self._thread
@@ -270,6 +288,7 @@ class DeviceLoop(DriveLoop):
                 return
             now = time.monotonic()
             if now >= next_cycle:
+                self._cycle_late.append(now - next_cycle)
                 self._cycle()
                 next_cycle += self.period_s
                 if next_cycle < now:                 # more than a period behind: skip, do not burst
@@ -301,7 +320,7 @@ class DeviceLoop(DriveLoop):
         except Exception as exc:
             self._fault(_reason(exc))
             return
-        self._written(self._clock() - now)
+        self._wrote(now)
         self.commands_written_at_once += 1
         if driver.state is DriverState.FAULT:
             self._fault(driver.fault or 'fault latched by the driver')
@@ -343,9 +362,15 @@ class DeviceLoop(DriveLoop):
         except Exception as exc:
             self._fault(_reason(exc))
             return
-        self._written(self._clock() - now)   # the code acted from here, not from now: the dither owes it
+        self._wrote(now)
         if driver.state is DriverState.FAULT:
             self._fault(driver.fault or 'fault latched by the driver')
+
+    def _wrote(self, now: float) -> None:
+        """A write decided at ``now`` (s) has left: its delay is kept and the dither told (it owes it)."""
+        delay = self._clock() - now
+        self._write_delay.append(delay)
+        self._written(delay)
 
     def _fault(self, reason: str) -> None:
         """Torque off (the driver's ``set_fault``), stop driving, recover from now on."""

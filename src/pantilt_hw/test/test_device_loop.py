@@ -275,3 +275,34 @@ def test_torque_dither_writes_codes_that_average_to_the_command_within_the_limit
         assert driver.torques[-1] == (0.0, 0.0)                        # zero stays zero, no residue paid
     finally:
         loop.stop()
+
+
+class SlowWriteDriver(FakeDriver):
+    """A fake whose every write takes 3 ms to leave (a slow adapter, a preempted thread)."""
+
+    def _do_write_torque(self, torque):
+        time.sleep(0.003)
+        super()._do_write_torque(torque)
+
+
+def _spread(text):
+    return [float(v) for v in text.split(' / ')]
+
+
+def test_diagnostics_say_how_late_cycles_start_and_how_long_writes_take_to_leave():
+    outputs = Outputs()
+    safety = SafetyLayer(SafetyLimits(torque_limit=(0.5, 0.5), command_timeout_s=60.0))
+    loop = DeviceLoop(SlowWriteDriver(), safety, 100.0, outputs, Log())
+    try:
+        assert loop.diagnostics()['write_delay_ms'] == 'n/a'
+        loop.start()
+        loop.enable()
+        loop.submit([0.1, 0.0])
+        outputs.wait_for(len(outputs.samples) + 30)
+        diag = loop.diagnostics()
+        median, p99, worst = _spread(diag['write_delay_ms'])
+        assert 3.0 <= median <= p99 <= worst                    # the sleep of every write, at least
+        late = _spread(diag['cycle_late_ms'])
+        assert 0.0 <= late[0] <= late[1] <= late[2]
+    finally:
+        loop.stop()
