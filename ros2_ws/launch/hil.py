@@ -22,6 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 from pantilt_tools.launch import Launch, Node, launch_main
 from pantilt_tools.launch.graph import (
     CONTROLLERS,
@@ -31,6 +33,7 @@ from pantilt_tools.launch.graph import (
     disturbance_node,
     foxglove_bridge_node,
     hardware_node,
+    node_parameters,
     resolve_preset,
     rig_emulator_node,
     rig_priority,
@@ -56,9 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='a disturbance preset of ros2_ws/config/disturbance/ (e.g. yaw-0.5) or a path')
     group.add_argument('--no-disturbance', action='store_true', help='leave the base still')
     group.add_argument('--torque-dither', choices=('auto', 'on', 'off'), default='auto',
-                       help="the hardware node's torque_dither (auto: on with the ASC, the default "
-                            'controller, whose D/A modulator it replaces; off with the AVC and --identify; '
-                            'docs/hardware.md)')
+                       help="the hardware node's torque_dither (auto: on when the controller runs the "
+                            'ASC, by --controller or its params files, whose D/A modulator it replaces; off '
+                            'with the AVC and --identify; docs/hardware.md)')
     group.add_argument('--identify', type=Path, metavar='OUT.yaml',
                        help="identify the AVC's secondary path through the bus (the identify node in the "
                             "controller's place, the base still) and write the model file")
@@ -102,8 +105,10 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
                       thread_priority=priority),
         tracker_node(extra_params=args.tracker_params, thread_priority=priority),
     ]
+    controller_files = [*_hil_config('controller'), *args.controller_params]
     dither = args.torque_dither == 'on' or (
-        args.torque_dither == 'auto' and args.identify is None and args.controller in (None, 'asc'))
+        args.torque_dither == 'auto' and args.identify is None
+        and configured_controller(args.controller, controller_files) == 'asc')
     nodes[1] = _with_arguments(nodes[1], '-p', f'dynamixel.port:={args.link}', '-p',
                                f'dynamixel.baud_rate:={args.baud}', '-p', 'autostart:=false',
                                '-p', f'torque_dither:={str(dither).lower()}')
@@ -118,7 +123,7 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
                                          *(['-p', f'thread_priority:={priority}'] if priority else [])]))
         return nodes + bridge
     nodes.append(controller_node(controller=args.controller, thread_priority=priority,
-                                 extra_params=[*_hil_config('controller'), *args.controller_params]))
+                                 extra_params=controller_files))
     if not args.no_disturbance:
         extra = [resolve_preset(p, 'disturbance') for p in args.preset] + list(args.disturbance_params)
         dist = disturbance_node(extra_params=extra, thread_priority=rig_priority(priority))
@@ -126,6 +131,25 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
         # every point of it costs the emulator a decoding at 100 Hz
         nodes.append(_with_arguments(dist, '-p', f'lookahead_s:={LIVE_LOOKAHEAD_S}'))
     return nodes + bridge
+
+
+def configured_controller(controller: str | None, extra_params: list[Path]) -> str:
+    """The controller type the controller node will run: ``controller``, else its params files' last word.
+
+    The files are ros2_ws/config/controller.yaml, then ``extra_params`` (later ones win), as the node reads
+    them; a file that does not set ``controller`` leaves the choice before it (the node's default: asc).
+    """
+    if controller is not None:
+        return controller
+    chosen = 'asc'
+    for path in node_parameters('controller', extra_params, quiet=True):
+        document = yaml.safe_load(path.read_text(encoding='utf-8')) or {}
+        for key in ('controller', '/controller', '/**'):
+            section = document.get(key) if isinstance(document, dict) else None
+            value = (section or {}).get('ros__parameters', {}).get('controller')
+            if isinstance(value, str):
+                chosen = value
+    return chosen
 
 
 def _with_arguments(node: Node, *arguments: str) -> Node:

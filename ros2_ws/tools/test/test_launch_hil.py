@@ -41,3 +41,27 @@ def test_foxglove_adds_the_bridge_on_the_port_asked(tmp_path: Path) -> None:
         assert any(f'port:={port}' in a for a in bridges[0].ros_arguments), bridges[0].ros_arguments
     identify = nodes_for(['--identify', str(tmp_path / 'model.yaml'), '--foxglove'], tmp_path)
     assert [n.executable for n in identify][-2:] == ['identify', 'foxglove_bridge']
+
+
+def _dither(nodes: list) -> str:
+    return [a for a in nodes[1].ros_arguments if a.startswith('torque_dither:=')][0]
+
+
+def test_auto_torque_dither_follows_the_controller_the_node_will_run(tmp_path: Path) -> None:
+    # the default controller (ros2_ws/config/controller.yaml: asc), or --controller
+    assert _dither(nodes_for([], tmp_path)) == 'torque_dither:=true'
+    assert _dither(nodes_for(['--controller', 'avc'], tmp_path)) == 'torque_dither:=false'
+    # a params file that chooses the AVC, with no --controller: the AVC runs, so no dither
+    avc = tmp_path / 'avc.yaml'
+    avc.write_text('controller:\n  ros__parameters:\n    controller: avc\n', encoding='utf-8')
+    assert _dither(nodes_for(['--controller-params', str(avc)], tmp_path)) == 'torque_dither:=false'
+    # --controller wins over the files; --torque-dither on/off over both
+    assert _dither(nodes_for(['--controller-params', str(avc), '--controller', 'asc'], tmp_path)) \
+        == 'torque_dither:=true'
+    assert _dither(nodes_for(['--controller-params', str(avc), '--torque-dither', 'on'], tmp_path)) \
+        == 'torque_dither:=true'
+    # a file that sets something else leaves the choice before it
+    other = tmp_path / 'other.yaml'
+    other.write_text('controller:\n  ros__parameters:\n    enabled: true\n', encoding='utf-8')
+    assert _dither(nodes_for(['--controller-params', str(avc), '--controller-params', str(other)],
+                             tmp_path)) == 'torque_dither:=false'

@@ -16,6 +16,7 @@ from rclpy.parameter import Parameter
 
 from pantilt_hw.drivers import BACKENDS, Backend, ParameterRow
 from pantilt_hw.safety import SafetyLimits
+from pantilt_hw.torque_dither import MAX_HOLD_S
 
 __all__ = ['LIVE_PARAMETERS', 'NODE_PARAMETERS', 'ConfigError', 'HardwareConfig', 'build_config',
            'replace_live']
@@ -32,7 +33,7 @@ NODE_PARAMETERS: tuple[ParameterRow, ...] = (
      None, True),
     ('torque_dither_hold_s', 0.0,
      'shortest hold of a dithered code, s (0: a new code at any write): fewer changes of code, each of which '
-     "costs the jitter of the bus's latency times one code", (0.0, 0.1), True),
+     "costs the jitter of the bus's latency times one code", (0.0, MAX_HOLD_S), True),
     # safety (pantilt_hw.safety.SafetyLimits)
     ('safety.torque_limit', Parameter.Type.DOUBLE_ARRAY,
      "torque limit [pan, tilt], N·m (unset = the backend's: sim the D/A full scale, dynamixel K_t × Current "

@@ -24,7 +24,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pantilt_runtime.requantiser import ErrorFeedbackRequantiser
 
-__all__ = ['TorqueDither', 'TorqueGrid']
+__all__ = ['MAX_HOLD_S', 'TorqueDither', 'TorqueGrid']
+
+#: The longest shortest-hold of a code that a setting may ask for (``torque_dither_hold_s``), s: 20 holds per
+#: 2 s; beyond it the held code is the loop's error (docs/hardware.md, third series: 47.4 dB at 20 ms).
+MAX_HOLD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -68,8 +72,8 @@ class TorqueDither:
 
     def __init__(self, grid: TorqueGrid, torque_limit: ArrayLike, min_hold_s: float = 0.0) -> None:
         """Set up the requantiser for the grid within the limit."""
-        if not (math.isfinite(min_hold_s) and min_hold_s >= 0.0):
-            raise ValueError(f'min_hold_s: a duration >= 0 s expected, got {min_hold_s!r}')
+        if not (math.isfinite(min_hold_s) and 0.0 <= min_hold_s <= MAX_HOLD_S):
+            raise ValueError(f'min_hold_s: a duration in [0, {MAX_HOLD_S:g}] s expected, got {min_hold_s!r}')
         self.grid = grid
         self.min_hold_s = min_hold_s
         self._requantiser = self._build(torque_limit)

@@ -114,3 +114,9 @@ def test_an_axis_wanted_zero_owes_nothing_for_a_late_write():
     assert all(o[1] == 0.0 for o in out)
     dither.written(float('nan'))                                     # nothing known: nothing owed
     dither.written(-1.0)
+
+
+@pytest.mark.parametrize('hold', [-0.001, math.inf, math.nan, 0.1001])
+def test_a_hold_outside_zero_to_the_maximum_is_refused(hold):
+    with pytest.raises(ValueError, match=r'min_hold_s: a duration in \[0, 0.1\] s expected'):
+        TorqueDither(GRID, (1.0, 1.0), hold)

@@ -37,6 +37,7 @@ from typing import Any
 import yaml
 
 from pantilt_hw.plant import RigParameters
+from pantilt_hw.torque_dither import MAX_HOLD_S
 from pantilt_tools.experiment.schema import (
     ScenarioError,
     build_dataclass,
@@ -349,9 +350,9 @@ def _rig(value: Any, path: str) -> tuple[RigParameters, float, str, bool, float]
     backend = coerce(mapping.pop('backend', 'sim'), str, join(path, 'backend'))
     dither = coerce(mapping.pop('torque_dither', False), bool, join(path, 'torque_dither'))
     hold = coerce(mapping.pop('torque_dither_hold_s', 0.0), float, join(path, 'torque_dither_hold_s'))
-    if not (math.isfinite(hold) and 0.0 <= hold <= 0.1):
+    if not (math.isfinite(hold) and 0.0 <= hold <= MAX_HOLD_S):
         raise ScenarioError(join(path, 'torque_dither_hold_s'),
-                            f'a duration in [0, 0.1] s expected, got {hold!r}')
+                            f'a duration in [0, {MAX_HOLD_S:g}] s expected, got {hold!r}')
     if backend not in RIG_BACKENDS:
         raise ScenarioError(join(path, 'backend'),
                             f'one of {", ".join(RIG_BACKENDS)} expected, got {backend!r}')
