@@ -44,7 +44,7 @@ def test_foxglove_adds_the_bridge_on_the_port_asked(tmp_path: Path) -> None:
 
 
 def _dither(nodes: list) -> str:
-    return [a for a in nodes[1].ros_arguments if a.startswith('torque_dither:=')][0]
+    return next(a for a in nodes[1].ros_arguments if a.startswith('torque_dither:='))
 
 
 def test_auto_torque_dither_follows_the_controller_the_node_will_run(tmp_path: Path) -> None:
