@@ -33,7 +33,10 @@ def _avc_yaw():
     return replace(s, name='avc-yaw-0.5', controller=ControllerSection(type='avc'))
 
 
-@pytest.mark.parametrize('make', [_demo_asc, _avc_yaw], ids=['asc-demo', 'avc-yaw-0.5'])
+# The AVC case runs the paper's full 120 s (30 s of the suite): make test-long, for make test's 10-minute
+# budget (9 min 4 s of pytest on a clean clone, 2026-12-25); the ASC's demo keeps the comparison in make test.
+@pytest.mark.parametrize('make', [_demo_asc, pytest.param(_avc_yaw, marks=pytest.mark.long)],
+                         ids=['asc-demo', 'avc-yaw-0.5'])
 def test_graph_and_in_process_agree_within_1_db(make):
     scenario = make()
     in_process = run_in_process(scenario)

@@ -466,6 +466,7 @@ def _sea_state_run(params):
     return controller, placed, np.array(att)
 
 
+@pytest.mark.long   # two 120 s runs in-process, 17 s: make test-long (make test's 10-minute budget)
 def test_closed_loop_sea_state_places_no_tones_and_does_no_worse_than_its_feedback():
     """Broadband base motion (the sea-state scenario's spectrum, seed 7): every component the estimator
     fits is judged broadband, no basis pair is ever placed, and the ASC attenuates within 0.6 dB of its
