@@ -173,3 +173,23 @@ def test_cli_refuses_a_thread_priority_it_cannot_use(tmp_path: Path, capsys, arg
     path.write_text(yaml.safe_dump(short()))
     assert cli.main(['experiment', str(path), *argv]) == 2
     assert reason in capsys.readouterr().err
+
+
+def test_a_fault_the_hardware_reported_is_a_warning_beside_the_score():
+    result = run_in_process(scenario_from_mapping(short()))
+    assert 'WARNING' not in format_result(result) and 'warnings' not in result.to_json()
+    result.diagnostics = {
+        'hardware: dynamixel': {'faults': '1', 'active': 'False', 'last_fault':
+                                'dynamixel: servo 1 bus watchdog tripped (no packet for 0.5 s)'},
+        'controller: control law': {'faults': 'n/a'},
+        'tracker': {'faults': '0'},
+        'disturbance: stewart platform': {'faults': '2', 'last_fault': 'leg 3 beyond its stroke'},
+    }
+    text = format_result(result)
+    assert ('WARNING hardware: 1 fault(s) during the run, not active at the end (last: dynamixel: servo 1 '
+            'bus watchdog tripped (no packet for 0.5 s)): the score includes time with the motors off'
+            ) in text
+    assert 'WARNING disturbance: 2 fault(s) during the run (last: leg 3 beyond its stroke)\n' in text + '\n'
+    assert text.count('WARNING') == 2
+    assert result.to_json()['warnings'] == [line.split('WARNING ')[1] for line in text.splitlines()
+                                            if 'WARNING' in line]

@@ -56,6 +56,7 @@ class RunResult:
             'phases': {'off_s': s.phases.off_s, 'on_s': s.phases.on_s, 'window_s': s.phases.window_s},
             **self.score.to_json(),
             'wall_time_s': round(self.wall_time_s, 3),
+            **({'warnings': run_warnings(self)} if run_warnings(self) else {}),
             **({'diagnostics': self.diagnostics} if self.diagnostics else {}),
         }
 
@@ -137,6 +138,28 @@ def run_in_process(scenario: Scenario) -> RunResult:
     return RunResult(scenario, 'in-process', result_score, record, time.perf_counter() - start)
 
 
+def run_warnings(result: RunResult) -> list[str]:
+    """What the nodes reported that makes the score not the controller's alone (graph runs): their faults.
+
+    A hardware node that faulted (a bus fault, a tripped Bus Watchdog) turned the torque off and drove no
+    more until a new activate, so part of the scored window ran with the motors off; a disturbance node's
+    fault (a leg limit) stopped the base.
+    """
+    out = []
+    for name, values in result.diagnostics.items():
+        try:
+            faults = int(values.get('faults', '0'))
+        except ValueError:
+            continue
+        if faults > 0:
+            node = name.split(':')[0]
+            last = values.get('last_fault', 'none')
+            state = ', not active at the end' if values.get('active') == 'False' else ''
+            cost = ': the score includes time with the motors off' if node == 'hardware' else ''
+            out.append(f'{node}: {faults} fault(s) during the run{state} (last: {last}){cost}')
+    return out
+
+
 def format_result(result: RunResult) -> str:
     """A few lines a person reads at a glance: per axis RMS off, on, attenuation."""
     s = result.scenario
@@ -156,6 +179,7 @@ def format_result(result: RunResult) -> str:
         )
     if result.score.target_lost_s > 0.0:
         lines.append(f'  target lost for {result.score.target_lost_s:.1f} s')
+    lines += [f'  WARNING {text}' for text in run_warnings(result)]
     return '\n'.join(lines)
 
 
