@@ -39,6 +39,7 @@ from pantilt_tools.launch.graph import (
     rig_priority,
     tracker_node,
 )
+from pantilt_tools.launch.params_files import node_entries
 from pantilt_tools.launch.paths import config_path
 
 #: SCHED_FIFO priority of the node processes unless --thread-priority says otherwise: the default scheduler,
@@ -143,12 +144,10 @@ def configured_controller(controller: str | None, extra_params: list[Path]) -> s
         return controller
     chosen = 'asc'
     for path in node_parameters('controller', extra_params, quiet=True):
-        document = yaml.safe_load(path.read_text(encoding='utf-8')) or {}
-        for key in ('controller', '/controller', '/**'):
-            section = document.get(key) if isinstance(document, dict) else None
-            value = (section or {}).get('ros__parameters', {}).get('controller')
-            if isinstance(value, str):
-                chosen = value
+        document = yaml.safe_load(path.read_text(encoding='utf-8'))
+        for params in node_entries(document, 'controller') if isinstance(document, dict) else ():
+            if isinstance(params.get('controller'), str):
+                chosen = params['controller']
     return chosen
 
 

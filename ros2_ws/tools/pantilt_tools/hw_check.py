@@ -22,13 +22,14 @@ from pantilt_hw.drivers.dynamixel_config import DynamixelConfig, DynamixelConfig
 from pantilt_hw.dynamixel import control_table as ct
 from pantilt_hw.safety import JOINT_NAMES, SafetyError, SafetyLimits
 from pantilt_tools.hw import HwError, ServoReport, mode_name, open_bus
+from pantilt_tools.launch.params_files import node_entries, node_keys
 
 #: ``dynamixel.torque_constant_nm_per_a`` this far from the model's datasheet figure is worth a warning.
 KT_TOLERANCE = 0.25
 #: A torque limit that limits nothing (``safety.torque_limit`` unset), N·m.
 UNLIMITED_NM = 1e9
 #: Params-file entries that apply to the hardware node (ROS 2's wildcard and its name).
-NODE_KEYS = ('/**', '**', 'hardware', '/hardware')
+NODE_KEYS = node_keys('hardware')
 
 
 def one_line(exc: BaseException) -> str:
@@ -48,18 +49,6 @@ class Finding:
     text: str
 
 
-def flatten(mapping: Mapping[str, Any], prefix: str = '') -> dict[str, Any]:
-    """Nested parameter mappings as dotted names, as ROS reads a params file."""
-    out: dict[str, Any] = {}
-    for key, value in mapping.items():
-        name = f'{prefix}{key}'
-        if isinstance(value, Mapping):
-            out.update(flatten(value, f'{name}.'))
-        else:
-            out[name] = value
-    return out
-
-
 def load_params_files(paths: Sequence[Path]) -> dict[str, Any]:
     """The hardware node's parameters in ROS 2 params files (entries ``/**`` and ``hardware``), in order.
 
@@ -75,14 +64,12 @@ def load_params_files(paths: Sequence[Path]) -> dict[str, Any]:
         if not isinstance(document, Mapping):
             raise HwError(f'--params-file {path}: a ROS 2 params file expected (node: ros__parameters: …)',
                           code=2)
-        entries = [body for key, body in document.items() if str(key) in NODE_KEYS]
+        entries = node_entries(document, 'hardware')
         if not entries:
             raise HwError(f'--params-file {path}: no entry for the hardware node ({", ".join(NODE_KEYS)})',
                           code=2)
-        for body in entries:
-            params = body.get('ros__parameters') if isinstance(body, Mapping) else None
-            if isinstance(params, Mapping):
-                values.update(flatten(params))
+        for params in entries:
+            values.update(params)
     return values
 
 

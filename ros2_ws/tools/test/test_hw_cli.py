@@ -22,8 +22,9 @@ from pantilt_hw.emulator import EmulatedBus, EmulatedServo
 from pantilt_hw.safety import SafetyLimits
 from pantilt_tools import cli, hw, hw_check
 from pantilt_tools.hw import ServoReport
-from pantilt_tools.hw_check import check_servo, flatten, latency_finding, load_params_files
+from pantilt_tools.hw_check import check_servo, latency_finding, load_params_files
 from pantilt_tools.launch.environment import free_domain_id
+from pantilt_tools.launch.params_files import flatten
 
 READS = {Instruction.PING, Instruction.READ}
 ONE_MBIT = '1000000'
