@@ -142,8 +142,9 @@ class TorqueDither:
 
         Between the instant a write is decided and the instant its bytes leave (the packet built, the
         thread preempted or waiting for the GIL: on the HIL graph 0.3 ms median, 1–2 ms at p90, up to 15 ms;
-        docs/hardware.md) the servos still hold the code before. That torque, (before − new)·delay, is
-        owed to the requantiser and paid back by the next writes; an axis wanted exactly zero owes nothing.
+        docs/hardware.md) the servos still hold the code before, which the requantiser counted as the new
+        one: (new − before)·delay is owed and paid back by the next writes; an axis wanted exactly zero
+        owes nothing.
         """
         if not (math.isfinite(delay_s) and delay_s > 0.0):
             return

@@ -45,6 +45,7 @@ class RunResult:
     def to_json(self) -> dict[str, Any]:
         """The JSON document of the run (angles in degrees, attenuations in dB)."""
         s = self.scenario
+        warnings = run_warnings(self)
         return {
             'name': s.name,
             'source': s.source,
@@ -56,7 +57,7 @@ class RunResult:
             'phases': {'off_s': s.phases.off_s, 'on_s': s.phases.on_s, 'window_s': s.phases.window_s},
             **self.score.to_json(),
             'wall_time_s': round(self.wall_time_s, 3),
-            **({'warnings': run_warnings(self)} if run_warnings(self) else {}),
+            **({'warnings': warnings} if warnings else {}),
             **({'diagnostics': self.diagnostics} if self.diagnostics else {}),
         }
 
