@@ -151,13 +151,15 @@ def test_launch_environment_defaults():
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('config/fastdds_profile.xml')
     assert Path(env['FASTRTPS_DEFAULT_PROFILES_FILE']).is_file()
     assert env['PATH'] == '/bin'
+    assert env['OPENBLAS_NUM_THREADS'] == '1'
     assert base == {'PATH': '/bin', 'ROS_DOMAIN_ID': '7'}
 
 
 def test_launch_environment_overrides_and_keeps_profile():
     env = launch_environment({'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml',
-                              'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'},
+                              'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'OPENBLAS_NUM_THREADS': '2'},
                              domain_id=42, discovery_range=None)
+    assert env['OPENBLAS_NUM_THREADS'] == '2'
     assert env['ROS_DOMAIN_ID'] == '42'
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/mine.xml'

@@ -32,6 +32,7 @@ __all__ = [
     'header',
     'image',
     'joint_state',
+    'multi_dof_joint_trajectory',
     'point_stamped',
     'read_bool',
     'read_image',
@@ -252,6 +253,33 @@ class TrajectoryPoint:
 
 
 Trajectory = tuple[tuple[int, int], str, tuple[str, ...], tuple[TrajectoryPoint, ...]]
+
+
+def multi_dof_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
+                               points: Sequence[TrajectoryPoint]) -> bytes:
+    """``trajectory_msgs/MultiDOFJointTrajectory`` of ``points`` (the layout :class:`TrajectoryPoint` states).
+
+    Raises:
+        CdrError: a transform of other than 7 values, or a velocity or acceleration of other than 6.
+    """
+    w = _Writer()
+    w.header(sec, nanosec, frame_id)
+    w.pack('I', len(names), alignment=4)
+    for name in names:
+        w.string(name)
+    w.pack('I', len(points), alignment=4)
+    for k, point in enumerate(points):
+        fields = (('transforms', point.transforms, 7), ('velocities', point.velocities, 6),
+                  ('accelerations', point.accelerations, 6))
+        for field, entries, width in fields:
+            w.pack('I', len(entries), alignment=4)
+            if entries:
+                flat = [x for entry in entries for x in entry]
+                if len(flat) != width * len(entries) or any(len(entry) != width for entry in entries):
+                    raise CdrError(f'points[{k}].{field}: {width} values per entry expected')
+                w.pack(f'{len(flat)}d', *flat, alignment=8)
+        w.pack('iI', *point.time_from_start, alignment=4)
+    return w.getvalue()
 
 
 def read_multi_dof_joint_trajectory(data: bytes | memoryview) -> Trajectory:

@@ -114,6 +114,35 @@ def test_read_multi_dof_joint_trajectory(frame_id: str, names: list[str]) -> Non
         cdr.read_multi_dof_joint_trajectory(data[:-12])
 
 
+@pytest.mark.parametrize('frame_id', FRAME_IDS[:5])
+@pytest.mark.parametrize('names', [[], ['base'], ['a', 'bcd']])
+def test_multi_dof_joint_trajectory(frame_id: str, names: list[str]) -> None:
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+    points = [cdr.TrajectoryPoint(transforms=((0.1 * k, 0.2, -0.3, 0.0, 0.1, 0.2, 0.97),) * (k % 2 + 1),
+                                  velocities=((1.0, 0.0, 0.0, 0.0, 2.0, 3.0 + k),) if k else (),
+                                  accelerations=((0.0, 0.0, 0.0, 0.0, 0.0, -1.0),) * k,
+                                  time_from_start=(k, 10_000_000 * k)) for k in range(4)]
+    data = cdr.multi_dof_joint_trajectory(-2, 11, frame_id, names, points)
+    msg = deserialize_message(data, MultiDOFJointTrajectory)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.header.frame_id) == (-2, 11, frame_id)
+    assert list(msg.joint_names) == names and len(msg.points) == 4
+    for k, point in enumerate(msg.points):
+        tf = point.transforms
+        assert [(t.translation.x, t.translation.y, t.translation.z, t.rotation.x, t.rotation.y, t.rotation.z,
+                 t.rotation.w) for t in tf] == list(points[k].transforms)
+        for got, want in ((point.velocities, points[k].velocities),
+                          (point.accelerations, points[k].accelerations)):
+            assert [(v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z)
+                    for v in got] == list(want)
+        assert (point.time_from_start.sec, point.time_from_start.nanosec) == (k, 10_000_000 * k)
+    assert cdr.read_multi_dof_joint_trajectory(data) == ((-2, 11), frame_id, tuple(names), tuple(points))
+    assert len(data) == len(serialize_message(msg))     # rclpy's padding bytes are not zeroed: lengths only
+    bad = cdr.TrajectoryPoint(((0.0,) * 6,), (), (), (0, 0))
+    with pytest.raises(cdr.CdrError, match=r'points\[0\]\.transforms: 7 values'):
+        cdr.multi_dof_joint_trajectory(0, 0, '', [], [bad])
+
+
 @pytest.mark.parametrize('frame_id', FRAME_IDS)
 def test_point_stamped_and_read_vector3_stamped_of_rclpys_bytes(frame_id: str) -> None:
     from geometry_msgs.msg import PointStamped

@@ -18,9 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Transform, Twist
 from pantilt_runtime.main import run_node
 from pantilt_runtime.parameters import ParameterRefusals, ParameterSpec, declare_parameters
 from pantilt_runtime.realtime import declare_thread_priority
@@ -34,8 +32,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from pantilt_runtime import cdr
 from stewart_disturbance.kinematics import (
     LEG_NAMES,
     MotionCheck,
@@ -49,6 +48,7 @@ from stewart_disturbance.waveforms import AXES, ROTATION_AXES, BaseMotion, Wavef
 WAVEFORMS = ('tones', 'chirp', 'sea', 'replay')
 MAX_LOOKAHEAD_POINTS = 500
 NS = 1_000_000_000
+BASE_JOINTS = ('base',)    # /stewart/base_motion's joint_names
 
 
 class ConfigError(ValueError):
@@ -432,27 +432,12 @@ class DisturbanceNode(ParameterRefusals, Node):
     # Publication
 
     def _build_messages(self) -> None:
-        """Pre-allocate the messages (their fields are overwritten at every tick)."""
+        """Fix the look-ahead's point count and each point's ``time_from_start`` (s, ns)."""
         step = self._params['lookahead_step_s']
         n = math.floor(self._params['lookahead_s'] / step + 1e-9) + 1
         self._n_points = n
-        msg = MultiDOFJointTrajectory()
-        msg.header.frame_id = self._params['frame_id']
-        msg.joint_names = ['base']
-        points = []
         step_ns = self._step_ns()
-        for k in range(n):
-            pt = MultiDOFJointTrajectoryPoint()
-            pt.transforms = [Transform()]
-            pt.velocities = [Twist()]
-            pt.accelerations = [Twist()]
-            pt.time_from_start = Duration(sec=(k * step_ns) // NS, nanosec=(k * step_ns) % NS)
-            points.append(pt)
-        msg.points = points
-        self._msg = msg
-        legs = JointState()
-        legs.name = list(LEG_NAMES)
-        self._legs_msg = legs
+        self._offsets = [divmod(k * step_ns, NS) for k in range(n)]
 
     def _target(self, times_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pose, rate and acceleration (6, n) at clock times ``times_ns`` for the current state."""
@@ -525,25 +510,21 @@ class DisturbanceNode(ParameterRefusals, Node):
 
     def _publish(self, stamp_ns: int, value: np.ndarray, rate: np.ndarray, accel: np.ndarray,
                  legs: np.ndarray, leg_rates: np.ndarray) -> None:
-        msg = self._msg
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp_ns, NS)
-        q = quaternion_from_euler(value[3], value[4], value[5]).T.tolist()
-        v, r, a = value.T.tolist(), rate.T.tolist(), accel.T.tolist()
-        for k, pt in enumerate(msg.points):
-            tf, tw, ac = pt.transforms[0], pt.velocities[0], pt.accelerations[0]
-            vk, rk, ak, qk = v[k], r[k], a[k], q[k]
-            tf.translation.x, tf.translation.y, tf.translation.z = vk[0], vk[1], vk[2]
-            tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = qk
-            tw.linear.x, tw.linear.y, tw.linear.z = rk[0], rk[1], rk[2]
-            tw.angular.x, tw.angular.y, tw.angular.z = rk[3], rk[4], rk[5]
-            ac.linear.x, ac.linear.y, ac.linear.z = ak[0], ak[1], ak[2]
-            ac.angular.x, ac.angular.y, ac.angular.z = ak[3], ak[4], ak[5]
-        self._pub_motion.publish(msg)
-        lm = self._legs_msg
-        lm.header.stamp = msg.header.stamp
-        lm.position = legs.tolist()
-        lm.velocity = leg_rates.tolist()
-        self._pub_legs.publish(lm)
+        """Publish the look-ahead and the legs as CDR bytes (``pantilt_runtime.cdr``).
+
+        rclpy's own path (message objects, then their conversion in ``publish``) took 15 % of a core at
+        100 Hz for the 26 points of the default look-ahead (docs/hardware.md, fifth series).
+        """
+        sec, nanosec = divmod(stamp_ns, NS)
+        q = quaternion_from_euler(value[3], value[4], value[5])
+        transforms = np.vstack([value[:3], q]).T.tolist()
+        rates, accels = rate.T.tolist(), accel.T.tolist()
+        points = [cdr.TrajectoryPoint((transforms[k],), (rates[k],), (accels[k],), offset)
+                  for k, offset in enumerate(self._offsets)]
+        self._pub_motion.publish(cdr.multi_dof_joint_trajectory(sec, nanosec, self._params['frame_id'],
+                                                                BASE_JOINTS, points))
+        self._pub_legs.publish(cdr.joint_state(sec, nanosec, '', LEG_NAMES, legs.tolist(), leg_rates.tolist(),
+                                               ()))
         self._published += 1
 
     def _publish_diagnostics(self) -> None:

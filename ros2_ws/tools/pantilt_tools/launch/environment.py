@@ -105,7 +105,10 @@ def launch_environment(
 
     Returns:
         The environment: also ``FASTRTPS_DEFAULT_PROFILES_FILE`` set to the project profile unless
-        already set, and ``PYTHONUNBUFFERED=1`` so that output lines arrive as they are written.
+        already set, ``PYTHONUNBUFFERED=1`` so that output lines arrive as they are written, and
+        ``OPENBLAS_NUM_THREADS=1`` unless set: numpy's OpenBLAS otherwise starts a worker per core that
+        spins after each call; on the 2-core machines the controller's worker took 12 % of a core for
+        its small least-squares fits and competed with the drive loop (docs/hardware.md, fifth series).
 
     Raises:
         LaunchError: On a domain id outside 0..232 or an unknown discovery range.
@@ -123,6 +126,7 @@ def launch_environment(
     if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(default_profile_path())
     env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('OPENBLAS_NUM_THREADS', '1')
     return env
 
 
