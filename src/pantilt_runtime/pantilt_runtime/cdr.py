@@ -35,6 +35,7 @@ __all__ = [
     'multi_dof_joint_trajectory',
     'point_stamped',
     'read_bool',
+    'read_float64_multi_array',
     'read_image',
     'read_joint_state',
     'read_multi_dof_joint_trajectory',
@@ -318,6 +319,22 @@ def read_bool(data: bytes | memoryview) -> bool:
     r = _Reader(data, 'std_msgs/Bool')
     (value,) = r.unpack('B', 1, 'data')
     return value != 0
+
+
+def read_float64_multi_array(data: bytes | memoryview) -> tuple[float, ...]:
+    """The ``data`` of a serialised ``std_msgs/Float64MultiArray`` (its layout is read past, not kept).
+
+    Raises:
+        CdrError: not little-endian CDR, or truncated anywhere (the message names the field).
+    """
+    r = _Reader(data, 'std_msgs/Float64MultiArray')
+    (n_dims,) = r.unpack('I', 4, 'layout.dim length')
+    for i in range(n_dims):
+        r.string(f'layout.dim[{i}].label')
+        r.unpack('II', 8, f'layout.dim[{i}].size')
+    r.unpack('I', 4, 'layout.data_offset')
+    (n,) = r.unpack('I', 4, 'data length')
+    return struct.unpack(f'<{n}d', r._take(8 * n, 8, 'data')) if n else ()
 
 
 @dataclass(frozen=True, slots=True)

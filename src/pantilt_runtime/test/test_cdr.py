@@ -39,6 +39,22 @@ def test_float64_multi_array(values: list[float]) -> None:
     np.testing.assert_array_equal(np.asarray(msg.data), np.asarray(values, dtype=float))
 
 
+@pytest.mark.parametrize('labels', [[], ['x'], ['joint', 'abcde']])
+@pytest.mark.parametrize('values', [[], [1.5], [1.0, -2.0, math.inf]])
+def test_read_float64_multi_array_of_rclpys_bytes(labels: list[str], values: list[float]) -> None:
+    from std_msgs.msg import MultiArrayDimension
+
+    msg = Float64MultiArray(data=values)
+    msg.layout.dim = [MultiArrayDimension(label=label, size=3, stride=4) for label in labels]
+    msg.layout.data_offset = 2
+    data = serialize_message(msg)
+    assert cdr.read_float64_multi_array(data) == tuple(values)
+    assert cdr.read_float64_multi_array(cdr.float64_multi_array(values)) == tuple(values)
+    if values:
+        with pytest.raises(cdr.CdrError, match='truncated at data'):
+            cdr.read_float64_multi_array(data[:-1])
+
+
 @pytest.mark.parametrize('frame_id', FRAME_IDS)
 def test_vector3_stamped(frame_id: str) -> None:
     data = cdr.vector3_stamped(1, 2, frame_id, 0.1, -0.2, math.nan)

@@ -32,6 +32,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
+from pantilt_runtime import cdr
 from pantilt_tools.experiment.controllers import controller_parameters, tracker_parameters
 from pantilt_tools.experiment.metrics import DIVERGENCE_LIMIT_RAD, Record, is_diverged
 from pantilt_tools.experiment.runner import RunResult, score_record
@@ -306,9 +307,12 @@ class _Recorder:
             history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE
         )
         n = self.node
-        n.create_subscription(JointState, '/sim/ground_truth', self._on_truth, reliable)
-        n.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, reliable)
-        n.create_subscription(Float64MultiArray, '/pantilt/effort_command', self._on_command, reliable)
+        # raw: the CDR readers cost a fraction of rclpy's messages (this process shares the cores with
+        # the graph it measures)
+        n.create_subscription(JointState, '/sim/ground_truth', self._on_truth, reliable, raw=True)
+        n.create_subscription(Vector3Stamped, '/vision/target_angles', self._on_angles, reliable, raw=True)
+        n.create_subscription(Float64MultiArray, '/pantilt/effort_command', self._on_command, reliable,
+                             raw=True)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.diagnostics: dict[str, dict[str, str]] = {}
@@ -317,7 +321,8 @@ class _Recorder:
             Clock, '/clock', self._on_clock, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         )
         for name in self.estimates:
-            n.create_subscription(Float64MultiArray, f'/control/{name}', self._estimate(name), reliable)
+            n.create_subscription(Float64MultiArray, f'/control/{name}', self._estimate(name), reliable,
+                                 raw=True)
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -344,7 +349,18 @@ class _Recorder:
     def _on_clock(self, msg: Any) -> None:
         self.sim_time = max(self.sim_time, msg.clock.sec + msg.clock.nanosec * 1e-9)
 
-    def _on_truth(self, msg: Any) -> None:
+    def _read(self, reader: Any, data: bytes) -> Any:
+        """``reader(data)``, or None (counted in ``malformed``) when the bytes are no such message."""
+        try:
+            return reader(data)
+        except cdr.CdrError:
+            self.malformed += 1
+            return None
+
+    def _on_truth(self, data: bytes) -> None:
+        msg = self._read(cdr.read_joint_state, data)
+        if msg is None:
+            return
         if self._index is None:
             try:
                 self._index = tuple(
@@ -357,25 +373,30 @@ class _Recorder:
         if len(msg.position) <= max(i):
             self.malformed += 1
             return
-        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - self.t0
+        t = msg.sec + msg.nanosec * 1e-9 - self.t0
         self.truth_t.append(t)
         self.truth.append(tuple(msg.position[k] for k in i))
         self.truth_time = max(self.truth_time, t)
 
-    def _on_angles(self, msg: Any) -> None:
-        self.frame_t.append(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - self.t0)
-        self.measured.append((msg.vector.x, msg.vector.y))
+    def _on_angles(self, data: bytes) -> None:
+        msg = self._read(cdr.read_vector3_stamped, data)
+        if msg is None:
+            return
+        self.frame_t.append(msg.sec + msg.nanosec * 1e-9 - self.t0)
+        self.measured.append((msg.x, msg.y))
 
-    def _on_command(self, msg: Any) -> None:
+    def _on_command(self, data: bytes) -> None:
+        values = self._read(cdr.read_float64_multi_array, data)
         self.tick()
-        if len(msg.data) == 2:
-            self.commands.append((self.sim_time, msg.data[0], msg.data[1]))
+        if values is not None and len(values) == 2:
+            self.commands.append((self.sim_time, values[0], values[1]))
 
     def _estimate(self, name: str) -> Any:
-        def callback(msg: Any) -> None:
+        def callback(data: bytes) -> None:
+            values = self._read(cdr.read_float64_multi_array, data)
             self.tick()
-            if len(msg.data) == 2:
-                self.estimates[name].append((self.sim_time, msg.data[0], msg.data[1]))
+            if values is not None and len(values) == 2:
+                self.estimates[name].append((self.sim_time, values[0], values[1]))
 
         return callback
 
