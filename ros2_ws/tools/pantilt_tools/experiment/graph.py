@@ -58,6 +58,8 @@ BAG_TOPICS = (
 )
 #: The controller's estimates recorded (``/control/<name>``).
 ESTIMATES = ('m_hat', 'd_hat', 's', 'u')
+#: How often the run loop judges the divergence of the latest ground truth, wall s.
+DIVERGENCE_CHECK_PERIOD_S = 0.05
 #: Look-ahead of the disturbance node's base-motion messages in sim-time graph runs, s.
 LOOKAHEAD_S = 0.5
 #: The same on the wall clock (live): covers the message's delivery, not skipped sim-time ticks, s; a
@@ -696,6 +698,7 @@ def run_graph(
                 enable_future = None
                 next_report = 10.0
                 last_progress = (time.monotonic(), recorder.sim_time)
+                next_divergence_check = 0.0
                 while recorder.sim_time < total:
                     executor.spin_once(timeout_sec=0.05)
                     recorder.tick()
@@ -713,9 +716,13 @@ def run_graph(
                     early = 0.5 / scenario.camera.rate_hz
                     if enable_future is None and recorder.sim_time >= control_on - early:
                         enable_future = enable.call_async(SetBool.Request(data=True))
-                    if is_diverged(recorder.latest_error(), DIVERGENCE_LIMIT_RAD):
-                        diverged = True
-                        break
+                    # judged 20 times a wall second, not on every message: it cost this process (which shares
+                    # the cores with the graph it measures) more than recording them
+                    if now >= next_divergence_check:
+                        next_divergence_check = now + DIVERGENCE_CHECK_PERIOD_S
+                        if is_diverged(recorder.latest_error(), DIVERGENCE_LIMIT_RAD):
+                            diverged = True
+                            break
                     if progress is not None and recorder.sim_time >= next_report:
                         wall = time.perf_counter() - start_wall
                         progress.write(

@@ -61,6 +61,9 @@ _INSIDE = {a for f in _ALL_FIELDS for a in range(f.address + 1, f.end)}
 _SIGNED = {ct.HOMING_OFFSET, ct.BUS_WATCHDOG, ct.GOAL_PWM, ct.GOAL_CURRENT, ct.GOAL_VELOCITY,
            ct.GOAL_POSITION, ct.PRESENT_PWM, ct.PRESENT_CURRENT, ct.PRESENT_VELOCITY, ct.PRESENT_POSITION,
            ct.VELOCITY_TRAJECTORY, ct.POSITION_TRAJECTORY}
+# the physics latches a servo's present values every step: its table access goes by the fields' addresses
+# (a Field's dataclass hash, computed at each lookup, was a tenth of the emulator's physics thread)
+_SIGNED_AT = frozenset(f.address for f in _SIGNED)
 _GOALS = (ct.GOAL_PWM, ct.GOAL_CURRENT, ct.GOAL_VELOCITY, ct.GOAL_POSITION)
 _RANGES: dict[Field, tuple[int, int]] = {
     ct.ID: (0, 252), ct.BAUD_RATE: (0, 7), ct.RETURN_DELAY_TIME: (0, 254), ct.DRIVE_MODE: (0, 15),
@@ -136,12 +139,14 @@ class EmulatedServo:
 
     def _put(self, field: Field, value: int, table: bytearray | None = None) -> None:
         table = self._table if table is None else table
-        table[field.address:field.end] = ct.to_unsigned(value, field.size).to_bytes(field.size, 'little')
+        address, size = field.address, field.size
+        table[address:address + size] = ct.to_unsigned(value, size).to_bytes(size, 'little')
 
     def _get(self, field: Field, table: bytes | bytearray | None = None) -> int:
         table = self._table if table is None else table
-        raw = int.from_bytes(table[field.address:field.end], 'little')
-        return ct.to_signed(raw, field.size) if field in _SIGNED else raw
+        address, size = field.address, field.size
+        raw = int.from_bytes(table[address:address + size], 'little')
+        return ct.to_signed(raw, size) if address in _SIGNED_AT else raw
 
     def _factory_reset_eeprom(self, servo_id: int, baud_code: int) -> None:
         low, high = self._voltage_range
