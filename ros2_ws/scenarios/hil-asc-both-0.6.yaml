@@ -13,6 +13,7 @@ rig:
   backend: dynamixel-emulated
   joint_state_rate_hz: 200.0
   torque_dither: true                # the hardware node dithers onto the Goal Current codes (docs/hardware.md)
+  torque_dither_hold_s: 0.01         # each code held >= 10 ms (docs/hardware.md, fifth series)
   m: [102.9, 104.8]
   friction: 4.77
   actuator_lag_s: 0.001
