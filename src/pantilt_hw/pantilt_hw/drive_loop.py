@@ -24,6 +24,7 @@ from enum import IntEnum
 from typing import Any, Protocol
 
 import numpy as np
+from pantilt_runtime.thread_names import name_this_thread
 
 from pantilt_hw.drivers.base import JointSample, PanTiltDriver
 from pantilt_hw.safety import CommandCheck, SafetyLayer, SafetyLimits, WatchdogEvent
@@ -219,6 +220,7 @@ class DriveLoop(abc.ABC):
             self._thread = None
 
     def _run_guarded(self) -> None:
+        name_this_thread()
         try:
             self._run()
         except Exception as exc:  # reported on /diagnostics, the motors are switched off

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+from pantilt_runtime.thread_names import name_this_thread
+
 from pantilt_hw.dynamixel import protocol as proto
 from pantilt_hw.dynamixel.control_table import BAUD_RATE_CODES, HardwareError
 from pantilt_hw.dynamixel.protocol import BROADCAST_ID, Packet
@@ -372,6 +374,7 @@ class EmulatedBus:
             ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
 
     def _run(self) -> None:
+        name_this_thread()
         self._sharpen_timers()
         last_rx = time.monotonic()
         last_poll: float | None = None

@@ -39,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pantilt_runtime.main import run_node
 from pantilt_runtime.parameters import ParameterRefusals, ParameterSpec, declare_parameters
 from pantilt_runtime.realtime import declare_thread_priority, rank_fifo_threads
+from pantilt_runtime.thread_names import name_this_thread
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
@@ -266,6 +267,7 @@ class RigEmulatorNode(ParameterRefusals, Node):
 
     # -- physics thread -----------------------------------------------------------------------------
     def _run(self) -> None:
+        name_this_thread()
         try:
             self.servo_rig.run(self, self._stop, on_start=self._anchor)
         except Exception as exc:  # reported: the rig stops, the bus keeps answering with torque as it was
