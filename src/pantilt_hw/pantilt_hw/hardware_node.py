@@ -70,7 +70,7 @@ from pantilt_hw.hardware_config import (
 from pantilt_hw.hardware_topics import HardwarePublishers
 from pantilt_hw.safety import SafetyLayer, WatchdogEvent
 from pantilt_hw.sim_loop import SimulationLoop
-from pantilt_runtime import trace
+from pantilt_runtime import cdr, trace
 
 #: Python's GIL switch interval in this process, s (CPython's default is 0.005). The simulation thread waits
 #: for lock-step acks that the executor thread receives: woken, it waits for the GIL until the executor
@@ -309,19 +309,24 @@ class HardwareNode(GuardedLifecycleNode):
         try:
             return deserialize_message(data, msgtype)
         except _rclpy.RMWError as exc:
-            self.undecodable[kind] += 1
-            self.get_logger().warning(f'{kind}: bytes that are no {msgtype.__name__} dropped ({exc})',
-                                      throttle_duration_sec=1.0)
+            self._undecodable(kind, msgtype.__name__, exc)
             return None
+
+    def _undecodable(self, kind: str, type_name: str, exc: Exception) -> None:
+        self.undecodable[kind] += 1
+        self.get_logger().warning(f'{kind}: bytes that are no {type_name} dropped ({exc})',
+                                  throttle_duration_sec=1.0)
 
     def _on_command(self, data: bytes) -> None:
         loop = self.loop
         if loop is None:
             return
-        msg = self._decode(data, Float64MultiArray, 'commands')
-        if msg is None:
+        try:   # the CDR reader: a fraction of rclpy's deserialisation, on the command → write path
+            values = cdr.read_float64_multi_array(data)
+        except cdr.CdrError as exc:
+            self._undecodable('commands', Float64MultiArray.__name__, exc)
             return
-        check, event = loop.submit(msg.data)
+        check, event = loop.submit(values)
         if check is not None and not check.accepted:
             self.get_logger().warning(f'command dropped: {check.reason}', throttle_duration_sec=1.0)
         if event is WatchdogEvent.RECOVERED:

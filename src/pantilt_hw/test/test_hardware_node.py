@@ -240,7 +240,10 @@ def test_malformed_commands_are_dropped_and_counted(ros):
     probe.send([math.nan, 0.0])
     probe.send([0.0, math.inf, 1.0])
     probe.send([0.0, math.inf])
-    spin_until(executor, lambda: node.safety.counters.dropped_total == 4)
+    probe.command.publish(b'\x00\x01\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x02\x00')   # cut short
+    probe.command.publish(b'\x01\x00\x00\x00')                                     # no CDR header
+    spin_until(executor,
+               lambda: node.safety.counters.dropped_total == 4 and node.undecodable['commands'] == 2)
     assert node.safety.counters.dropped == {'wrong_length': 2, 'non_finite': 2}
     assert node.safety.counters.accepted == 0
     np.testing.assert_array_equal(node.driver.plant.torque_command, (0.0, 0.0))
