@@ -9,8 +9,9 @@ instruction has been on the wire, the servo's Return Delay Time has passed and t
 has been on the wire; in a sync or bulk read each servo starts after the previous one's packet. An
 optional ``usb_latency_s`` delays every delivery as an FTDI latency timer would. The serving thread sleeps
 until each due time with a timer slack of 1 ns (``PR_SET_TIMERSLACK``; real-time threads have none): 20 µs
-late at the median, 50 µs at p99 on the 2-core machines, where spinning the last 200 µs used to cost about a
-sixth of a core at 200 sync reads/s for no precision a USB adapter (125 µs frames at best) would keep.
+late at the median, 50 µs at p99 on the 2-core machines. Spinning the last 200 µs had cost the HIL graph's
+bus thread 4–7 % of a core (25.5 % → 18.5–21.7 %, docs/hardware.md, fifth series) for a precision no USB
+adapter (125 µs frames at best) would keep.
 """
 
 from __future__ import annotations
