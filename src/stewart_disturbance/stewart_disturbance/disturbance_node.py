@@ -512,8 +512,9 @@ class DisturbanceNode(ParameterRefusals, Node):
                  legs: np.ndarray, leg_rates: np.ndarray) -> None:
         """Publish the look-ahead and the legs as CDR bytes (``pantilt_runtime.cdr``).
 
-        rclpy's own path (message objects, then their conversion in ``publish``) took 15 % of a core at
-        100 Hz for the 26 points of the default look-ahead (docs/hardware.md, fifth series).
+        rclpy's own path (message objects, then their conversion in ``publish``) cost the node, alone at
+        100 Hz with the default 26 points, 18.7 % of a core against 17.4 % now (docs/hardware.md, fifth
+        series); the rest is the workspace check and the waveform.
         """
         sec, nanosec = divmod(stamp_ns, NS)
         q = quaternion_from_euler(value[3], value[4], value[5])
