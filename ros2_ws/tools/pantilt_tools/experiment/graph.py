@@ -716,8 +716,8 @@ def run_graph(
                     early = 0.5 / scenario.camera.rate_hz
                     if enable_future is None and recorder.sim_time >= control_on - early:
                         enable_future = enable.call_async(SetBool.Request(data=True))
-                    # judged 20 times a wall second, not on every message: it cost this process (which shares
-                    # the cores with the graph it measures) more than recording them
+                    # judged 20 times a wall second, not on every message: on every one it was about 12 % of
+                    # this process's time (cProfile), and this process shares the cores with the graph
                     if now >= next_divergence_check:
                         next_divergence_check = now + DIVERGENCE_CHECK_PERIOD_S
                         if is_diverged(recorder.latest_error(), DIVERGENCE_LIMIT_RAD):
