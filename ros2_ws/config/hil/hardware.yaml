@@ -8,7 +8,7 @@ hardware:
     # torque_dither (read-only): set by hil.py (--torque-dither: on with the ASC) and by the scenarios
     # (rig.torque_dither); on real servos too, with the ASC (docs/hardware.md, third series)
     # A dithered code is held at least 10 ms: each change of code reaches the servo with the jitter of the
-    # host and its serial port, times one code (4.8 mN.m); fewer changes, +5 dB through the bus with the
+    # host and its serial port, times one code (4.8 mN.m); fewer changes, +6 dB through the bus with the
     # ASC (docs/hardware.md, fifth series). Only with torque_dither.
     torque_dither_hold_s: 0.01
     joint_state_rate_hz: 200.0    # one GroupSyncRead + one GroupSyncWrite per sample
