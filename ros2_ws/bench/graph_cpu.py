@@ -10,7 +10,7 @@ After ``--delay-s`` it takes every process whose command line holds ``--match`` 
 ``pantilt``) and reads each thread's ``/proc/PID/task/TID/schedstat`` twice, ``--seconds`` apart: the
 CPU time it ran and the time it waited on a run queue, runnable but not running (what a drive loop loses
 to the others on a busy machine), and its time slices. Printed per thread (those above 0.5 % of a core),
-in % of one core; the project's own threads carry their names in the kernel (``thread_names``), the
+in % of one core; the project's own threads carry their names in the kernel (``this_thread``), the
 others the process's. ``docs/hardware.md`` (fifth series) has the HIL graph's figures.
 """
 

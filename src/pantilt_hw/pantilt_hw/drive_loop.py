@@ -24,7 +24,7 @@ from enum import IntEnum
 from typing import Any, Protocol
 
 import numpy as np
-from pantilt_runtime.thread_names import name_this_thread
+from pantilt_runtime.this_thread import name_this_thread
 
 from pantilt_hw.drivers.base import JointSample, PanTiltDriver
 from pantilt_hw.safety import CommandCheck, SafetyLayer, SafetyLimits, WatchdogEvent

@@ -275,10 +275,9 @@ def multi_dof_joint_trajectory(sec: int, nanosec: int, frame_id: str, names: Seq
         for field, entries, width in fields:
             w.pack('I', len(entries), alignment=4)
             if entries:
-                flat = [x for entry in entries for x in entry]
-                if len(flat) != width * len(entries) or any(len(entry) != width for entry in entries):
+                if any(len(entry) != width for entry in entries):
                     raise CdrError(f'points[{k}].{field}: {width} values per entry expected')
-                w.pack(f'{len(flat)}d', *flat, alignment=8)
+                w.pack(f'{width * len(entries)}d', *(x for entry in entries for x in entry), alignment=8)
         w.pack('iI', *point.time_from_start, alignment=4)
     return w.getvalue()
 

@@ -17,7 +17,6 @@ adapter (125 µs frames at best) would keep.
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import dataclasses
 import logging
 import os
@@ -34,7 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-from pantilt_runtime.thread_names import name_this_thread
+from pantilt_runtime.this_thread import name_this_thread, sharpen_this_threads_timers
 
 from pantilt_hw.dynamixel import protocol as proto
 from pantilt_hw.dynamixel.control_table import BAUD_RATE_CODES, HardwareError
@@ -43,7 +42,6 @@ from pantilt_hw.emulator.instructions import execute
 from pantilt_hw.emulator.servo import EmulatedServo
 
 _LOG = logging.getLogger(__name__)
-_PR_SET_TIMERSLACK = 29   # prctl(2)
 LATE_S = 1e-3     # a status packet written this long after its due time counts as late, s
 _SPEEDS = {getattr(termios, f'B{rate}'): rate for rate in
            (9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1_000_000, 1_152_000,
@@ -368,15 +366,9 @@ class EmulatedBus:
 
     # ---- the serving thread --------------------------------------------------------------------------
 
-    @staticmethod
-    def _sharpen_timers() -> None:
-        """Ask the kernel to wake this thread's sleeps on time (timer slack 1 ns; Linux only)."""
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0)
-
     def _run(self) -> None:
         name_this_thread()
-        self._sharpen_timers()
+        sharpen_this_threads_timers()
         last_rx = time.monotonic()
         last_poll: float | None = None
         while not self._closing:

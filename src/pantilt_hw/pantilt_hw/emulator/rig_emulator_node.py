@@ -39,7 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from pantilt_runtime.main import run_node
 from pantilt_runtime.parameters import ParameterRefusals, ParameterSpec, declare_parameters
 from pantilt_runtime.realtime import declare_thread_priority, rank_fifo_threads
-from pantilt_runtime.thread_names import name_this_thread
+from pantilt_runtime.this_thread import name_this_thread
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
