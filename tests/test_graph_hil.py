@@ -152,7 +152,7 @@ def test_the_loop_closes_through_the_bus_and_a_killed_hardware_node_leaves_no_cu
         assert all(list(m.name) == ['pan', 'tilt'] for m in listener.joints[-50:])
         # the emulated servos drive the current the commands ask for (the ASC dithers over the codes)
         assert listener.spin_until(lambda: any(driving(v) for _, v in listener.emulator[-5:]), 20.0), \
-            listener.emulator[-3:]
+            (listener.emulator[-3:], listener.hardware[-1:])
         assert listener.spin_until(lambda: listener.hardware and listener.hardware[-1]['message'] == 'active',
                                    5.0), listener.hardware[-1:]
         assert listener.hardware[-1]['driver_state'] == 'enabled'
