@@ -31,6 +31,7 @@ from pantilt_tools.launch.graph import (
     disturbance_node,
     foxglove_bridge_node,
     hardware_node,
+    private_state_file,
     resolve_preset,
     rig_priority,
     tracker_node,
@@ -77,6 +78,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help='the tracker and the controller (the container with --compose) are restarted '
                             f'{RESPAWN_DELAY_S:g} s after they exit instead of ending the loop; hardware and '
                             'disturbance stay required')
+    group.add_argument('--controller-state', type=Path, metavar='FILE',
+                       help='the ASC saves its adapted state to FILE every second and a restarted controller '
+                            'goes on from it (the node\'s state_file; default with --respawn: a file in a '
+                            'private temporary folder of this launch, else off)')
     group.add_argument('--monitor', action='store_true',
                        help='print once a second the rates of images, angles, commands and the latest values')
     add_foxglove_argument(group)
@@ -91,13 +96,17 @@ def build_nodes(args: argparse.Namespace) -> list[Node]:
     """
     sim_time = args.sim_time or args.lockstep
     priority = args.thread_priority
+    state_file = args.controller_state
+    if state_file is None and args.respawn:
+        state_file = private_state_file()
     nodes = [
         hardware_node(extra_params=args.hardware_params, sim_time=sim_time, lockstep=args.lockstep,
                       thread_priority=priority),
         tracker_node(extra_params=args.tracker_params, sim_time=sim_time, thread_priority=priority),
         controller_node(controller=args.controller, sim_time=sim_time,
                         extra_params=[resolve_preset(p, 'controller') for p in args.controller_preset]
-                        + list(args.controller_params), thread_priority=priority),
+                        + list(args.controller_params), thread_priority=priority,
+                        state_file=state_file),
     ]
     if args.compose:
         nodes[1:3] = [vision_control_container(nodes[1], nodes[2])]

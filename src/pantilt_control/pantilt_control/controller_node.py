@@ -12,7 +12,10 @@ and the output is safe: zero torque for the ASC, the inner loop holding the last
 with stale joint states (no feedback to hold with) both put out zero torque. Non-finite messages are
 dropped and counted. ``controller`` can be switched at run time (the new law starts from its reset state;
 the AVC starts by holding the current joint angle, so no torque step), ``~/enable`` turns control on/off.
-``controller`` is dynamically typed so that ``-p controller:=off`` works: that value is YAML, where a bare
+With ``state_file`` set, the ASC's adapted state is saved every ``state_save_period_s`` and a restarted node
+goes on from it (``law_state.py``: same parameters, at most ``state_max_age_s`` old); the AVC, whose
+warm-up re-locks it in seconds, starts from its reset state. ``controller`` is dynamically typed so that
+``-p controller:=off`` works: that value is YAML, where a bare
 ``off`` is the boolean false, which the node reads as ``'off'``; any other non-string value is refused with
 the reason (``controller_kind``).
 """
@@ -50,6 +53,14 @@ from std_srvs.srv import SetBool
 from pantilt_control.asc import ASC_PRESETS, AdaptiveSlidingController, AscParameters
 from pantilt_control.fxlms import AVC_PRESETS, AvcParameters, FeedbackAvc
 from pantilt_control.inner_loop import InnerLoopParameters
+from pantilt_control.law_state import (
+    LawState,
+    LawStateError,
+    fingerprint,
+    load_law_state,
+    save_law_state,
+    usable_age,
+)
 from pantilt_control.safety import InputCheck, JointStateBuffer, classify_angles, is_stale
 from pantilt_control.sysid import SysIdError, load_secondary_path
 from pantilt_runtime import cdr, trace
@@ -80,7 +91,7 @@ _RANGES: dict[str, tuple[float, float]] = {
     'avc.tap_spacing': (0, 1000), 'avc.baseline_frames': (1, 100000), 'avc.saturation_frames': (1, 100000),
     'avc.warmup_taps': (0, 100000),
     'inner.coupling_nominal': (-0.99, 0.99), 'asc.n_terms': (1, 1001), 'asc.tone_slots': (1, 64),
-    'asc.dac_bits': (0, 32),
+    'asc.dac_bits': (0, 32), 'state_save_period_s': (0.1, 3600.0), 'state_max_age_s': (0.0, 86400.0),
 }
 
 
@@ -162,6 +173,17 @@ class ControllerNode(ParameterRefusals, Node):
         values = self._current_values()
         self._law_kind, self._law, self._model_path = self._build(values)   # may raise
         self._apply_values(values)
+        self._state_file = str(self.get_parameter('state_file').value)
+        self._state_period = float(self.get_parameter('state_save_period_s').value)
+        self._state_max_age = float(self.get_parameter('state_max_age_s').value)
+        self._fingerprint = self._law_fingerprint()
+        self._saved_state: LawState | None = None     # what a restart left, until the first sample
+        self._warm_start = 'off' if not self._state_file else 'no saved state used'
+        self._fed_stamp: float | None = None          # the last sample the law was fed, s
+        self._saved_stamp: float | None = None
+        self._state_saves = 0
+        self._state_save_errors = 0
+        self._load_saved_state()
 
         self._buffer = JointStateBuffer(horizon_s=2.0)
         self._found_flag: bool | None = None
@@ -210,6 +232,8 @@ class ControllerNode(ParameterRefusals, Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._parameters_set)
         self.create_timer(1.0 / self._diag_rate, self._on_diagnostics_timer)
+        if self._state_file:
+            self.create_timer(self._state_period, self._save_state)
         # time going back (a simulator restarted under the node): forget every stamp, restart the law
         self._jump_handle = self.get_clock().create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1), on_clock_change=False),
@@ -254,6 +278,12 @@ class ControllerNode(ParameterRefusals, Node):
         self._declare('input_timeout_s', 0.5, 'an input (vision, joint states) older than this is stale: '
                       'adaptation frozen, output safe, s')
         self._declare('diagnostics_rate_hz', 1.0, '/diagnostics publishing rate, Hz', read_only=True)
+        self._declare('state_file', '', 'ASC: file the adapted state is saved to and a restarted node goes '
+                      'on from (same parameters; a pickle: keep it where only you can write); empty: off',
+                      read_only=True)
+        self._declare('state_save_period_s', 1.0, 'period of the state saves, s', read_only=True)
+        self._declare('state_max_age_s', 30.0, 'a saved state older than this at the first sample is not '
+                      'used, s', read_only=True)
         asc_base = ASC_PRESETS.get(preset, ASC_PRESETS['default'])
         docs = field_docs(AscParameters)
         for f in fields(AscParameters):
@@ -340,6 +370,7 @@ class ControllerNode(ParameterRefusals, Node):
             if kind != self._law_kind:
                 self._counts['switches'] += 1
             self._law_kind, self._law, self._model_path = kind, law, path
+            self._fingerprint = self._law_fingerprint()
             self._start_law()
             self.get_logger().info(f'controller={kind} (re)started: {sorted(names)} changed')
         elif self._enabled and not was_enabled:
@@ -349,6 +380,7 @@ class ControllerNode(ParameterRefusals, Node):
 
     def _start_law(self) -> None:
         """Reset the law; the AVC starts by holding the current joint angle (bumpless)."""
+        self._drop_saved_state('the law was restarted')
         if self._law is None:
             return
         self._law.reset()
@@ -438,12 +470,15 @@ class ControllerNode(ParameterRefusals, Node):
             self._state = 'joint_states_stale'
             self._publish_command(np.zeros(2), msg.sec, msg.nanosec, 'image')
             return
+        if self._saved_state is not None:
+            self._take_saved_state(t_img)
         q = self._buffer.angle_at(t_img)
         q = np.full(2, np.nan) if q is None else q
         error = self._sign * np.array([msg.x, msg.y]) if found else np.full(2, np.nan)
         start = time.perf_counter()
         torque = np.asarray(self._law.update(t_img, error, q, found), dtype=float)
         elapsed = time.perf_counter() - start
+        self._fed_stamp = t_img
         self._compute['sum'] += elapsed
         self._compute['n'] += 1
         self._compute['max'] = max(self._compute['max'], elapsed)
@@ -540,6 +575,61 @@ class ControllerNode(ParameterRefusals, Node):
             torque = np.zeros(2)
         self._publish_command(torque, msg.sec, msg.nanosec, 'joint_states')
 
+    # -- the saved state (law_state.py) ---------------------------------------------------------------
+    def _law_fingerprint(self) -> str | None:
+        """The fingerprint of the law just built, for the kinds whose state is saved (the ASC)."""
+        return fingerprint(self._law) if isinstance(self._law, AdaptiveSlidingController) else None
+
+    def _load_saved_state(self) -> None:
+        if not self._state_file or self._fingerprint is None:
+            return
+        try:
+            self._saved_state = load_law_state(self._state_file, self._law_kind, self._fingerprint)
+        except LawStateError as exc:
+            self._warm_start = f'not used: {exc}'
+            self.get_logger().info(f'state_file: starting from the reset state ({exc})')
+            return
+        self._warm_start = 'pending: waiting for the first sample'
+
+    def _take_saved_state(self, t_img: float) -> None:
+        """At the first sample: go on from the saved law if it is recent enough (else the reset one)."""
+        saved, self._saved_state = self._saved_state, None
+        why_not = usable_age(saved, t_img, self._state_max_age)
+        if why_not is not None:
+            self._warm_start = f'not used: {why_not}'
+            self.get_logger().info(f'state_file: starting from the reset state (saved state {why_not})')
+            return
+        self._law = saved.law
+        self._u_history.clear()
+        self._warm_start = f'yes: went on from the state of {t_img - saved.stamp_s:.1f} s before'
+        self.get_logger().info(f'state_file: {self._warm_start} ({self._state_file})')
+
+    def _drop_saved_state(self, why: str) -> None:
+        if self._saved_state is not None:
+            self._saved_state = None
+            self._warm_start = f'not used: {why} first'
+
+    def _save_state(self) -> None:
+        """Save the law if it was fed since the last save (timer; also at destroy)."""
+        if (self._fingerprint is None or self._fed_stamp is None or self._fed_stamp == self._saved_stamp
+                or self._diverged()):
+            return
+        try:
+            save_law_state(self._state_file, LawState(self._law_kind, self._fingerprint, self._fed_stamp,
+                                                      self._law))
+        except OSError as exc:
+            self._state_save_errors += 1
+            self.get_logger().warning(f'state_file: saving failed ({exc})', throttle_duration_sec=30.0)
+            return
+        self._saved_stamp = self._fed_stamp
+        self._state_saves += 1
+
+    def destroy_node(self) -> None:
+        """Save the law's state a last time (``state_file``), then destroy the node."""
+        if getattr(self, '_state_file', ''):
+            self._save_state()
+        super().destroy_node()
+
     def _on_time_jump(self, jump: Any) -> None:
         """The clock went back: every stamp and receipt is forgotten, the law restarts, torque zero."""
         self._counts['time_resets'] += 1
@@ -626,6 +716,8 @@ class ControllerNode(ParameterRefusals, Node):
             'diverged': self._diverged(),
             'vision_loss_ratio': round(lost / expected, 4) if expected else 0.0,
             **self._counts,
+            'state_file': self._state_file or 'off', 'warm_start': self._warm_start,
+            'state_saves': self._state_saves, 'state_save_errors': self._state_save_errors,
             'clock_refused': getattr(self.executor, 'clock_refused', 0),   # pantilt_runtime's executor
         }
         reasons = getattr(self._law, 'divergence_reasons', None)

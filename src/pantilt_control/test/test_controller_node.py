@@ -446,3 +446,59 @@ def test_a_frames_found_flag_counts_even_when_its_angles_arrive_in_the_same_wait
     rig.angles.publish(msg)
     rig.wait(lambda: len(rig.acks) > n, 'ack of frame 0.3')
     assert rig.node.counts['lost_frames'] == lost + 1
+
+
+def _diagnostic(rig: Rig) -> dict[str, str]:
+    return {kv.key: kv.value for kv in rig.node.diagnostics().values}
+
+
+def _adapt_and_stop(make_rig, path, frames: int = 20) -> int:
+    """An ASC node with ``state_file`` fed ``frames`` frames (to 0.1·frames s), then destroyed (it saves)."""
+    rig = make_rig(controller='asc', state_file=str(path))
+    for k in range(1, frames + 1):
+        rig.step(0.1 * k, error=(0.01 * math.sin(k), 0.005))
+    samples = rig.node.law.samples
+    rig.close()
+    return samples
+
+
+def test_a_restarted_asc_goes_on_from_its_saved_state(make_rig, tmp_path) -> None:
+    path = tmp_path / 'asc.state'
+    samples = _adapt_and_stop(make_rig, path)
+    assert path.is_file()
+    rig = make_rig(controller='asc', state_file=str(path))
+    assert _diagnostic(rig)['warm_start'].startswith('pending')
+    rig.step(2.5)
+    assert rig.node.law.samples == samples + 1          # the saved law, not a reset one
+    assert _diagnostic(rig)['warm_start'] == 'yes: went on from the state of 0.5 s before'
+
+
+@pytest.mark.parametrize(('params', 'first', 'reason'), [
+    ({'asc.eta': 2.5}, 2.5, 'saved with other parameters'),
+    ({}, 35.0, '33.0 s old (state_max_age_s 30)'),
+    ({'state_max_age_s': 0.2}, 2.5, '0.5 s old (state_max_age_s 0.2)'),
+    ({}, 1.5, 'time went back'),
+])
+def test_a_saved_state_of_other_parameters_or_age_is_not_used(make_rig, tmp_path, params, first,
+                                                             reason) -> None:
+    path = tmp_path / 'asc.state'
+    _adapt_and_stop(make_rig, path)
+    rig = make_rig(controller='asc', state_file=str(path), **params)
+    rig.step(first)
+    assert rig.node.law.samples == 1                     # started from its reset state
+    assert reason in _diagnostic(rig)['warm_start']
+
+
+def test_state_saved_periodically_and_not_for_the_avc(make_rig, tmp_path) -> None:
+    path = tmp_path / 'asc.state'
+    rig = make_rig(controller='asc', state_file=str(path), state_save_period_s=0.1)
+    rig.step(0.1)
+    rig.set_time(0.35)                                   # the save timer runs on the node's (sim) clock
+    rig.wait(lambda: path.is_file(), 'a periodic save')
+    assert int(_diagnostic(rig)['state_saves']) >= 1
+    avc_path = tmp_path / 'avc.state'
+    avc = make_rig(controller='avc', state_file=str(avc_path), state_save_period_s=0.1)
+    avc.step(0.1)
+    avc.set_time(0.35)
+    avc.close()
+    assert not avc_path.exists()

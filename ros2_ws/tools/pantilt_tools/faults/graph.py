@@ -104,8 +104,10 @@ class FaultGraph:
         elif name == 'tracker':
             node = tracker_node(sim_time=s.sim_time, quiet=True, thread_priority=s.thread_priority)
         elif name == 'controller':
+            # a restarted controller goes on from the ASC's saved state (as sim_closed_loop.py --respawn)
             node = controller_node(controller=s.controller, sim_time=s.sim_time, quiet=True,
-                                   thread_priority=s.thread_priority)
+                                   thread_priority=s.thread_priority,
+                                   state_file=self.directory / 'controller_state.pkl')
             args = [*_p('enabled', s.enabled), *args]
         elif name == 'disturbance':
             node = disturbance_node(extra_params=[resolve_preset(s.preset, 'disturbance')],

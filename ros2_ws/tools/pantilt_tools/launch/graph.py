@@ -6,7 +6,10 @@ from the extra files given, then from its ``ros_arguments`` (``-p`` overrides wi
 
 from __future__ import annotations
 
+import atexit
+import shutil
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -157,14 +160,30 @@ def tracker_node(*, extra_params: Sequence[str | Path] = (), sim_time: bool = Fa
                 ros_arguments=_sim_time(sim_time) + _priority(thread_priority), required=True)
 
 
+def private_state_file() -> Path:
+    """A controller state file in a folder of this process only (mode 0700), removed when it exits.
+
+    The state is a pickle, read by the next controller: it must not be a path another user could write.
+    """
+    folder = Path(tempfile.mkdtemp(prefix='pantilt-controller-state-'))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
+    return folder / 'controller_state.pkl'
+
+
 def controller_node(*, controller: str | None = None, extra_params: Sequence[str | Path] = (),
-                    sim_time: bool = False, quiet: bool = False, thread_priority: int = 0) -> Node:
+                    sim_time: bool = False, quiet: bool = False, thread_priority: int = 0,
+                    state_file: str | Path | None = None) -> Node:
     """The controller (``controller:=asc|avc|off``; None keeps the params file's choice).
+
+    ``state_file``: where the ASC saves its adapted state for a restarted controller to go on from (the
+    node's ``state_file``; None leaves it off).
 
     Raises:
         LaunchError: On an unknown controller type, or a thread priority outside 0..99.
     """
     args = _sim_time(sim_time) + _priority(thread_priority)
+    if state_file is not None:
+        args += ['-p', f'state_file:={state_file}']
     if controller is not None:
         if controller not in CONTROLLERS:
             raise LaunchError(f"controller: '{controller}' must be one of {', '.join(CONTROLLERS)}")
