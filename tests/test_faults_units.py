@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import itertools
 import math
 from pathlib import Path
 
@@ -139,7 +140,8 @@ def test_huge_base_rates_and_accelerations_are_refused_with_a_reason():
 def _script_args(**overrides) -> argparse.Namespace:
     values = dict(sim_time=False, lockstep=False, thread_priority=0, hardware_params=[], tracker_params=[],
                   controller=None, controller_preset=[], controller_params=[], compose=False, respawn=False,
-                  no_disturbance=False, preset=[], disturbance_params=[], foxglove=None)
+                  no_disturbance=False, preset=[], disturbance_params=[], foxglove=None,
+                  controller_state=None)
     values.update(overrides)
     return argparse.Namespace(**values)
 
@@ -159,6 +161,28 @@ def test_respawn_makes_the_tracker_and_the_controller_respawn_and_keeps_the_rest
     assert all(n.respawn and not n.required and n.respawn_delay_s == script.RESPAWN_DELAY_S for n in middle)
     assert nodes[0].label == 'hardware' and nodes[0].required
     assert nodes[-1].label == 'disturbance' and nodes[-1].required
+
+
+def _state_file(node) -> str | None:
+    args = list(node.ros_arguments)
+    found = [b for a, b in itertools.pairwise(args) if a == '-p' and b.startswith('state_file:=')]
+    return found[0].split(':=', 1)[1] if found else None
+
+
+def test_a_respawned_controller_goes_on_from_a_state_file_in_a_private_folder(tmp_path):
+    path = ROOT / 'ros2_ws' / 'launch' / 'sim_closed_loop.py'
+    spec = importlib.util.spec_from_file_location('sim_closed_loop', path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    controller = {n.label: n for n in script.build_nodes(_script_args(respawn=True))}['controller']
+    state = Path(_state_file(controller))
+    assert state.name == 'controller_state.pkl' and state.parent.is_dir()
+    assert state.parent.stat().st_mode & 0o777 == 0o700        # a pickle: nobody else may write there
+    plain = {n.label: n for n in script.build_nodes(_script_args())}['controller']
+    assert _state_file(plain) is None                           # off unless asked for
+    mine = tmp_path / 'mine.pkl'
+    chosen = {n.label: n for n in script.build_nodes(_script_args(controller_state=mine))}['controller']
+    assert _state_file(chosen) == str(mine)
 
 
 def test_the_base_motion_buffer_refuses_samples_far_ahead_of_a_simulation_behind_the_stamps():

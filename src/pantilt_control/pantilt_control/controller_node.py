@@ -371,6 +371,8 @@ class ControllerNode(ParameterRefusals, Node):
                 self._counts['switches'] += 1
             self._law_kind, self._law, self._model_path = kind, law, path
             self._fingerprint = self._law_fingerprint()
+            if self._saved_state is not None and self._saved_state.fingerprint != self._fingerprint:
+                self._drop_saved_state('the law was rebuilt with other parameters')
             self._start_law()
             self.get_logger().info(f'controller={kind} (re)started: {sorted(names)} changed')
         elif self._enabled and not was_enabled:
@@ -380,7 +382,6 @@ class ControllerNode(ParameterRefusals, Node):
 
     def _start_law(self) -> None:
         """Reset the law; the AVC starts by holding the current joint angle (bumpless)."""
-        self._drop_saved_state('the law was restarted')
         if self._law is None:
             return
         self._law.reset()
@@ -607,7 +608,7 @@ class ControllerNode(ParameterRefusals, Node):
     def _drop_saved_state(self, why: str) -> None:
         if self._saved_state is not None:
             self._saved_state = None
-            self._warm_start = f'not used: {why} first'
+            self._warm_start = f'not used: {why} before the first sample'
 
     def _save_state(self) -> None:
         """Save the law if it was fed since the last save (timer; also at destroy)."""

@@ -502,3 +502,25 @@ def test_state_saved_periodically_and_not_for_the_avc(make_rig, tmp_path) -> Non
     avc.set_time(0.35)
     avc.close()
     assert not avc_path.exists()
+
+
+def test_a_restarted_asc_started_disabled_goes_on_once_enabled(make_rig, tmp_path) -> None:
+    """As the fault suite restarts it: disabled, then ~/enable, then the first frame."""
+    path = tmp_path / 'asc.state'
+    samples = _adapt_and_stop(make_rig, path)
+    rig = make_rig(controller='asc', state_file=str(path), enabled=False)
+    rig.step(2.2)
+    assert rig.set(enabled=True)[0].successful
+    rig.step(2.5)
+    assert rig.node.law.samples == samples + 1
+    assert _diagnostic(rig)['warm_start'].startswith('yes')
+
+
+def test_a_law_rebuilt_before_the_first_sample_drops_the_saved_state(make_rig, tmp_path) -> None:
+    path = tmp_path / 'asc.state'
+    _adapt_and_stop(make_rig, path)
+    rig = make_rig(controller='asc', state_file=str(path))
+    assert rig.set(**{'asc.eta': 2.5})[0].successful
+    rig.step(2.5)
+    assert rig.node.law.samples == 1
+    assert 'rebuilt with other parameters' in _diagnostic(rig)['warm_start']
