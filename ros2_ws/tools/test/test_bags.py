@@ -355,3 +355,31 @@ def test_player_refuses_bad_input(tmp_path: Path, graph) -> None:
     _damage(bad, 'truncated')
     with pytest.raises(BagError):
         BagPlayer(node, bad)
+
+
+def test_a_best_effort_publisher_seen_after_a_reliable_one_is_recorded_too(tmp_path: Path, graph) -> None:
+    """The subscription adapts again (the fault suite once recorded no camera image beside a reliable one)."""
+    make, spin_until = graph
+    reliable_source = make('bag_readapt_reliable')
+    recorder_node = make('bag_readapt_recorder')
+    reliable = reliable_source.create_publisher(String, '/bag_test/mixed', RELIABLE)
+    recorder = BagRecorder(recorder_node, tmp_path / 'rec', topics=['/bag_test/mixed'],
+                           discovery_period_s=0.1)
+    with recorder:
+        assert spin_until(lambda: reliable.get_subscription_count() > 0)
+        sub = recorder._subscriptions['/bag_test/mixed']
+        assert sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE    # all it saw was reliable
+        late_source = make('bag_readapt_best_effort')
+        best_effort = late_source.create_publisher(String, '/bag_test/mixed', qos_profile_sensor_data)
+        assert spin_until(lambda: recorder.readapted == ['/bag_test/mixed'])
+        assert spin_until(lambda: best_effort.get_subscription_count() > 0
+                          and reliable.get_subscription_count() > 0)
+        assert recorder._subscriptions['/bag_test/mixed'].qos_profile.reliability == \
+            ReliabilityPolicy.BEST_EFFORT
+        for i in range(5):
+            best_effort.publish(String(data=f'b{i}'))
+            reliable.publish(String(data=f'r{i}'))
+            spin_until(lambda: False, 0.01)
+        assert spin_until(lambda: recorder.message_counts.get('/bag_test/mixed', 0) >= 8)
+    texts = [m.data for t, m in ((t, m) for t, _, _, m in read_bag(tmp_path / 'rec'))]
+    assert any(x.startswith('b') for x in texts) and any(x.startswith('r') for x in texts)

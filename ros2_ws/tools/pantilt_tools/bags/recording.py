@@ -137,6 +137,8 @@ class BagRecorder:
         self._stopped = False
         self._reported = False
         self.warnings: list[str] = []
+        #: Topics subscribed again with a weaker QoS once a publisher offered only that (``_readapt``).
+        self.readapted: list[str] = []
 
     def _resolve(self, topic: str) -> str:
         return self._resolve_with(self.node, topic)
@@ -200,6 +202,7 @@ class BagRecorder:
         added = []
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self._subscriptions:
+                self._readapt(topic)
                 continue
             if self._wanted is None:
                 if any(part.startswith('_') for part in topic.split('/')):
@@ -227,6 +230,41 @@ class BagRecorder:
                 cls, topic, lambda data, topic=topic: self._on_message(topic, data), qos, raw=True)
             added.append(topic)
         return added
+
+    def _readapt(self, topic: str) -> None:
+        """Subscribe ``topic`` again, best effort or volatile, once a publisher offers only that.
+
+        The subscription adapts to the publishers seen when it was made: a best-effort publisher seen
+        only later (discovery has no order) would never be matched by a reliable subscription, and its
+        messages never recorded (the fault suite's recorder once got none of the camera's images beside
+        the probe's reliable publisher). It only goes down to what every publisher offers, never back.
+        """
+        subscription = self._subscriptions[topic]
+        if subscription is None or topic in self._preset_qos:    # a QoS the user chose stays
+            return
+        publishers = self.node.get_publishers_info_by_topic(topic)
+        if not publishers:
+            return
+        held = subscription.qos_profile
+        needed = adapted_qos([p.qos_profile.reliability for p in publishers],
+                             [p.qos_profile.durability for p in publishers], held.depth)
+        weaker_reliability = (held.reliability == ReliabilityPolicy.RELIABLE
+                              and needed.reliability == ReliabilityPolicy.BEST_EFFORT)
+        weaker_durability = (held.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                             and needed.durability == DurabilityPolicy.VOLATILE)
+        if not (weaker_reliability or weaker_durability):
+            return
+        qos = QoSProfile(history=held.history, depth=held.depth,
+                         reliability=needed.reliability if weaker_reliability else held.reliability,
+                         durability=needed.durability if weaker_durability else held.durability)
+        cls = subscription.msg_type
+        self.node.destroy_subscription(subscription)
+        self._subscriptions[topic] = self.node.create_subscription(
+            cls, topic, lambda data, topic=topic: self._on_message(topic, data), qos, raw=True)
+        self.readapted.append(topic)
+        self.node.get_logger().info(
+            f"topic '{topic}': a publisher offers {qos.reliability.name.lower()}, "
+            f'{qos.durability.name.lower()}: subscribed again with that QoS')
 
     def _warn(self, text: str) -> None:
         self.warnings.append(text)

@@ -125,6 +125,17 @@ def _restart(session: LoopSession, name: str) -> float:
 
 
 # -- node kills -------------------------------------------------------------------------------------------
+def _adapted_state_kept(probe: Any, since: float) -> str:
+    """What a restarted controller kept of the adapted state, as its /diagnostics ``warm_start`` says."""
+    sample = probe.status_since('controller', since, lambda s: not s.values.get('warm_start', '')
+                                .startswith('pending'))
+    said = sample.values.get('warm_start', '') if sample is not None else ''
+    if said.startswith('yes'):
+        return f'nothing of the adapted state (warm_start: {said})'
+    return 'the adapted state (the new controller starts from its reset state' + (
+        f'; warm_start: {said})' if said else ')')
+
+
 def kill_tracker(session: LoopSession, relock: bool = True) -> CaseResult:
     """SIGKILL the tracker; the controller's safe output; the tracker restarted."""
     probe = session.probe
@@ -198,8 +209,7 @@ def kill_controller(session: LoopSession, relock: bool = True) -> CaseResult:
     probe.collect(1.5)
     t_restart = _restart(session, 'controller')
     _recover(session, result, t_restart, relock)
-    result.lost = ('the adapted state (the new controller starts from its reset state); '
-                   f'{t_restart - t_kill:.1f} s without control')
+    result.lost = f'{_adapted_state_kept(probe, t_restart)}; {t_restart - t_kill:.1f} s without control'
     _crashes(session, result)
     return result
 
@@ -520,7 +530,7 @@ def respawn(directory: Path, relock: bool = True, progress: TextIO | None = None
                     result.recover_s = (t - t_restart) if t else None
                     result.recover_note = 'respawn → the first non-zero command of the law'
                     result.check(t is not None, 'the loop did not run again within 30 s')
-            result.lost = ('the adapted state (restarts from its reset state)' if name == 'controller'
+            result.lost = (_adapted_state_kept(probe, t_kill) if name == 'controller'
                            else 'the frames of the outage; the ASC estimates kept (frozen)')
             results.append(result)
         result = CaseResult('respawn: launcher killed', 'SIGKILL to sim_closed_loop.py --respawn itself')
