@@ -578,11 +578,16 @@ class ControllerNode(ParameterRefusals, Node):
 
     # -- the saved state (law_state.py) ---------------------------------------------------------------
     def _law_fingerprint(self) -> str | None:
-        """The fingerprint of the law just built, for the kinds whose state is saved (the ASC)."""
-        return fingerprint(self._law) if isinstance(self._law, AdaptiveSlidingController) else None
+        """The fingerprint of the law just built, for the kinds whose state is saved (the ASC).
+
+        None when ``state_file`` is off: a node without it does not pickle its law at start.
+        """
+        if not self._state_file or not isinstance(self._law, AdaptiveSlidingController):
+            return None
+        return fingerprint(self._law)
 
     def _load_saved_state(self) -> None:
-        if not self._state_file or self._fingerprint is None:
+        if self._fingerprint is None:
             return
         try:
             self._saved_state = load_law_state(self._state_file, self._law_kind, self._fingerprint)

@@ -185,9 +185,7 @@ class BagRecorder:
             except InterfaceError as err:
                 raise BagError(f"topic '{topic}': {err}") from None
             self._writer.add_topic(topic, msgtype)
-            self._subscriptions[topic] = self.node.create_subscription(
-                cls, topic, lambda data, topic=topic: self._on_message(topic, data),
-                self._preset_qos.get(topic, default_qos), raw=True)
+            self._subscribe(cls, topic, self._preset_qos.get(topic, default_qos))
         self.discover()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self.node.create_timer(self._period, self.discover, clock=steady)
@@ -226,10 +224,14 @@ class BagRecorder:
             qos = adapted_qos([p.qos_profile.reliability for p in publishers],
                               [p.qos_profile.durability for p in publishers], record_depth(types[0]))
             self._writer.add_topic(topic, types[0], offered)
-            self._subscriptions[topic] = self.node.create_subscription(
-                cls, topic, lambda data, topic=topic: self._on_message(topic, data), qos, raw=True)
+            self._subscribe(cls, topic, qos)
             added.append(topic)
         return added
+
+    def _subscribe(self, cls: Any, topic: str, qos: QoSProfile) -> None:
+        """A raw subscription to ``topic`` whose messages go to the bag."""
+        self._subscriptions[topic] = self.node.create_subscription(
+            cls, topic, lambda data, topic=topic: self._on_message(topic, data), qos, raw=True)
 
     def _readapt(self, topic: str) -> None:
         """Subscribe ``topic`` again, best effort or volatile, once a publisher offers only that.
@@ -259,8 +261,7 @@ class BagRecorder:
                          durability=needed.durability if weaker_durability else held.durability)
         cls = subscription.msg_type
         self.node.destroy_subscription(subscription)
-        self._subscriptions[topic] = self.node.create_subscription(
-            cls, topic, lambda data, topic=topic: self._on_message(topic, data), qos, raw=True)
+        self._subscribe(cls, topic, qos)
         self.readapted.append(topic)
         self.node.get_logger().info(
             f"topic '{topic}': a publisher offers {qos.reliability.name.lower()}, "
