@@ -185,20 +185,28 @@ def settle_time(trace, start_s: float, bound_deg: float, until_s: float = math.i
 
 
 def section_relock() -> None:
-    """Occlusions during the on phase: zero torque while lost, then the re-lock transient."""
-    variants = (('default', preset('default')), ('no re-lock phase', preset('default', relock_timeout_s=0.0)))
+    """Occlusions during the on phase: the joints held (or zero torque) while lost, then the re-lock."""
+    variants = (('default (joints held while lost)', preset('default')),
+                ('zero torque while lost (lost_hold_hz 0)', preset('default', lost_hold_hz=0.0)),
+                ('no re-lock phase, zero torque while lost', preset('default', relock_timeout_s=0.0,
+                                                                    lost_hold_hz=0.0)))
     for name, p in variants:
         print(f'# {name}: yaw 0.5 Hz, 10 frames/s; settle: from re-lock until |x| stays within the bound')
-        cases = (((60.0, 61.0),), ((60.0, 62.0),), ((60.0, 65.0),),
+        cases = (((60.0, 61.0),), ((60.0, 62.0),), ((60.0, 65.0),), ((60.0, 75.0),),
                  ((50.0, 50.5), (70.0, 73.0), (85.0, 86.0)))
         for occ in cases:
             r = run(p, (0.5,), (), occlusions=occ)
             tr = r['trace']
             last = max(end for _, end in occ)
+            lost = np.zeros(tr.t.size, dtype=bool)
+            for a, b in occ:
+                lost |= (tr.t >= a) & (tr.t < b)
+            during = np.degrees(np.max(np.abs(tr.camera_angle[lost])))
             after = (tr.t >= last) & (tr.t < last + 5.0)
             peak = np.degrees(np.max(np.abs(tr.camera_angle[after])))
             settle = ', '.join(f'{b:g} deg {settle_time(tr, last, b):.1f} s' for b in (0.1, 0.03, 0.01))
-            print(line(f'occluded {occ}', r) + f'  max |x| 5 s after re-lock {peak:.2f} deg; settle {settle}')
+            print(line(f'occluded {occ}', r) + f'  max |x| while lost {during:.2f} deg, 5 s after re-lock '
+                  f'{peak:.2f} deg; settle {settle}')
 
 
 def section_render() -> None:

@@ -13,8 +13,10 @@ Per axis k, once per vision sample at its capture stamp t (x_d = 0 unless a refe
   sampled loop's path P from d̂ to s, vision delay included (see :class:`SlidingPath`): per basis
   frequency a rotation by arg P and a normalisation by |P|. This is the adaptive-feedforward / filtered-x
   insight that keeps the gradient right when that path is no longer the 1/(p + η/φ) of eq. 13.
-- while the target is lost (``found`` False or a NaN error) adaptation is frozen and the torque is zero;
-  the first sample after re-lock restarts the finite difference. Then the re-lock transient (the loop
+- while the target is lost (``found`` False or a NaN error) adaptation is frozen and the joints are held by
+  the PD loop of :mod:`pantilt_control.inner_loop` at the angle that centred the target last
+  (``lost_hold_hz``; 0 = zero torque, the paper preset); the first sample after re-lock restarts the finite
+  difference. Then the re-lock transient (the loop
   bringing back the angle the joint coasted to) runs with faster sliding gains λ_r, η_r, with ŵ and m̂
   frozen and the frequency estimator not fed, until |x̃| has settled (``relock_*`` parameters); a gap in
   the stamps (stale input) is handled like a loss.
@@ -51,6 +53,7 @@ from pantilt_control.asc_parameters import (
 from pantilt_control.basis import FourierBasis, FrequencyAdaptiveBasis
 from pantilt_control.dac_modulator import DacModulator
 from pantilt_control.frequency import FrequencyEstimator
+from pantilt_control.inner_loop import InnerLoopParameters, InnerPositionLoop
 from pantilt_control.sampled_loop import SlidingPath, internal_model_poles
 from pantilt_control.sliding_laws import (
     control_law,
@@ -147,6 +150,8 @@ class AdaptiveSlidingController:
         self._relock_start: float | None = None   # capture stamp of the re-lock, while the transient lasts
         self._settled = 0
         self._level_ms: np.ndarray | None = None   # running mean square of x̃ (rad²), held while re-locking
+        self._hold: InnerPositionLoop | None = None   # the joint hold while the target is lost
+        self._hold_target: np.ndarray | None = None   # q_k − x̃_k of the last found sample, rad
         self.estimates: dict[str, np.ndarray] = {
             'm_hat': self.m_hat.copy(),
             'd_hat': np.zeros(N_AXES),
@@ -164,14 +169,22 @@ class AdaptiveSlidingController:
         self._reference = ref  # type: ignore[assignment]
 
     def inner_command(self, t: float, joint_angle: np.ndarray, joint_rate: np.ndarray) -> np.ndarray:
-        """The held torque u (N·m): the ASC has no inner loop.
+        """The held torque u (N·m), or the joint hold's while the target is lost (``lost_hold_hz``).
+
+        Joint angle (rad) and rate (rad/s) at ``t`` (s) are read only by the hold: the law of eqs. 6–25
+        has no inner loop.
 
         With ``dac_bits`` > 0 the held u goes through the D/A modulator, so successive calls may return
         neighbouring D/A codes whose average is u. Only these calls (periodic, each output held one
         joint-state period) set its expected hold time.
         """
-        del joint_angle, joint_rate
-        u = self._u + self._feedforward_change(float(t)) if self.params.inner_feedforward else self._u
+        if self._hold is not None:
+            u = self._hold.command(np.asarray(joint_angle, dtype=float), np.asarray(joint_rate, dtype=float),
+                                   float(t))
+        elif self.params.inner_feedforward:
+            u = self._u + self._feedforward_change(float(t))
+        else:
+            u = self._u
         held, self._wanted = self._wanted, u.copy()
         if self._modulator is None:
             return u.copy()
@@ -230,23 +243,28 @@ class AdaptiveSlidingController:
             self._adaptive.advance(t)
         x_d, x_d_rate, x_d_accel = self._reference
         if not found or not np.isfinite(error).all():
-            # Lost target: zero torque, frozen adaptation, restart the finite difference on re-lock.
+            # Lost target: frozen adaptation, the joints held (or zero torque), restart the finite
+            # difference on re-lock.
             self.lost_samples += 1
             self._prev_error = None
             self._lost = self._lost or self._locked
             self._relock_start = None
             self._u = np.zeros(N_AXES)
-            self._wanted = self._u.copy()
-            self.estimates['u'] = self._u.copy()
             if self._modulator is not None:
                 self._modulator.reset()
-            return self._u.copy()
+            held_torque = self._start_hold(joint_angle)
+            self._wanted = held_torque.copy()
+            self.estimates['u'] = held_torque.copy()
+            return held_torque
         if self._lost and p.relock_timeout_s > 0.0:
             self._relock_start = t
             self._settled = 0
             self.relocks += 1
         self._lost = False
         self._locked = True
+        self._hold = None
+        if np.isfinite(joint_angle).all():
+            self._hold_target = joint_angle - (error - x_d)
         relocking = self._relock_start is not None
         gains = self._relock_params if relocking else p
         x_tilde = error - x_d
@@ -323,6 +341,32 @@ class AdaptiveSlidingController:
         return self._relock_start is not None
 
     # -- internals -----------------------------------------------------------------------------------
+    def _start_hold(self, joint_angle: np.ndarray) -> np.ndarray:
+        """Target lost: hold the joints (``lost_hold_hz``); the torque for now, N·m (zero at first).
+
+        The PD loop of :class:`InnerPositionLoop` with ω = 2π·``lost_hold_hz``, K_p = ω², K_d = 1.4·ω − b
+        (damping 0.7 with the model friction b), divided by m̂, clipped to m̂ times the torque the rig can
+        give; its reference is q_k − x̃_k of the last found sample (the joint angle that centred the
+        target then), else the joint angle now. Started once per loss; re-lock ends it.
+        """
+        p = self.params
+        if p.lost_hold_hz <= 0.0:
+            return np.zeros(N_AXES)
+        if self._hold is None:
+            omega = 2.0 * math.pi * p.lost_hold_hz
+            bound = np.where(self._limited, self._torque_limit,
+                             np.asarray(p.dac_full_scale, dtype=float) if p.dac_bits > 0 else np.inf)
+            accel = float(np.min(bound * self.m_hat))
+            self._hold = InnerPositionLoop(InnerLoopParameters(
+                kp=omega * omega, kd=max(1.4 * omega - p.model_damping, 0.0),
+                m_nominal=(float(self.m_hat[0]), float(self.m_hat[1])), coupling_nominal=0.0,
+                accel_limit=accel if math.isfinite(accel) else 1e9, reference_limit_rad=math.pi))
+            target = self._hold_target
+            if target is None or not np.isfinite(target).all():
+                target = joint_angle if np.isfinite(joint_angle).all() else None
+            self._hold.hold(target)
+        return self._hold.command_last()
+
     def _relock_progress(self, t: float, x_tilde: np.ndarray) -> None:
         """End the re-lock transient once |x̃| has settled (or at the timeout); it ends after this sample."""
         p = self.params

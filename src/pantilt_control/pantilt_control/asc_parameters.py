@@ -145,6 +145,15 @@ class AscParameters:
             Dynamixel rig three lost frames in 20 s cost 45.1 dB instead of 28.5 (clean: 57.8 dB instead
             of 58.9; ``ros2_ws/bench/bench_lost_frames.py``, docs/hardware.md). Off by default (the
             paper's cells were measured with the held torque).
+        lost_hold_hz: while the target is lost the joints are held by a PD loop on the RVDT angles and
+            rates (:class:`pantilt_control.inner_loop.InnerPositionLoop`, the AVC's inner loop, at every
+            joint-state sample) of this natural frequency, Hz, damping 0.7, divided by m̂: at q_k − x̃_k,
+            the joint angle that would have centred the target on the last found sample (else the joint
+            angle when the loss began), within the torque the rig can give (``torque_limit``, else the D/A
+            full scale). 0 = zero torque while lost, as the product did before 2026-12-25 (the paper says
+            nothing of a lost target): a joint then coasts at the rate it had (12° from 6°/s on the
+            reference rig's 0.5 1/s of friction), and a target lost because the camera ran off is not
+            seen again (docs/reliability.md). Default 3.2 Hz, the AVC inner loop's.
     """
 
     sliding_lambda: float = 0.5
@@ -195,6 +204,7 @@ class AscParameters:
     warm_start: bool = False
     warm_start_window_s: float = 10.0
     inner_feedforward: bool = False
+    lost_hold_hz: float = 3.2
 
     def __post_init__(self) -> None:
         """Validate every field.
@@ -208,7 +218,8 @@ class AscParameters:
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise AscError(f'{name}: must be finite and > 0, got {value!r}')
         for name in ('delta', 'sigma_w', 'sigma_m', 'derivative_tau_s', 'loop_delay_frames', 'model_damping',
-                     'model_actuator_lag_s', 'relock_settle_rad', 'relock_settle_ratio', 'relock_timeout_s'):
+                     'model_actuator_lag_s', 'relock_settle_rad', 'relock_settle_ratio', 'relock_timeout_s',
+                     'lost_hold_hz'):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
                 raise AscError(f'{name}: must be finite and >= 0, got {value!r}')
@@ -294,6 +305,7 @@ class AscParameters:
 #: ρ⁻¹ the same as the default's.
 PAPER = AscParameters(
     relock_timeout_s=0.0,
+    lost_hold_hz=0.0,
     sliding_lambda=0.1,
     eta=10.0,
     phi=0.1,

@@ -8,8 +8,10 @@ the ASC's held torque, which keeps the hardware watchdog fed), followed by the l
 ``/control/processed``. Estimates on ``/control/{m_hat,d_hat,s,u}``, health on ``/diagnostics``.
 
 Safety: while the target is lost or an input is stale (older than ``input_timeout_s``), adaptation is frozen
-and the output is safe: zero torque for the ASC, the inner loop holding the last joint angle for the AVC;
-with stale joint states (no feedback to hold with) both put out zero torque. Non-finite messages are
+and the output is safe. Target lost (the tracker says so): both laws hold the joints, the ASC at the angle
+that centred the target last (``asc.lost_hold_hz``; 0 = zero torque), the AVC's inner loop at the last
+joint angle. Vision stale (no frames): zero torque for the ASC, the AVC's hold; with stale joint states (no
+feedback to hold with) both put out zero torque. Non-finite messages are
 dropped and counted. ``controller`` can be switched at run time (the new law starts from its reset state;
 the AVC starts by holding the current joint angle, so no torque step), ``~/enable`` turns control on/off.
 With ``state_file`` set, the ASC's adapted state is saved every ``state_save_period_s`` and a restarted node
@@ -91,7 +93,8 @@ _RANGES: dict[str, tuple[float, float]] = {
     'avc.tap_spacing': (0, 1000), 'avc.baseline_frames': (1, 100000), 'avc.saturation_frames': (1, 100000),
     'avc.warmup_taps': (0, 100000),
     'inner.coupling_nominal': (-0.99, 0.99), 'asc.n_terms': (1, 1001), 'asc.tone_slots': (1, 64),
-    'asc.dac_bits': (0, 32), 'state_save_period_s': (0.1, 3600.0), 'state_max_age_s': (0.0, 86400.0),
+    'asc.dac_bits': (0, 32), 'asc.lost_hold_hz': (0.0, 50.0), 'state_save_period_s': (0.1, 3600.0),
+    'state_max_age_s': (0.0, 86400.0),
 }
 
 

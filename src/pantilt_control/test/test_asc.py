@@ -27,7 +27,7 @@ def hand_params(**changes):
     base = dict(
         sliding_lambda=0.5, eta=0.2, phi=0.1, m_hat0=(1000.0, 2000.0), m_lower=(100.0, 200.0),
         q_inv=2.0, rho_inv=(1e6, 1e6), basis='fixed', n_terms=3, fundamental_hz=0.25,
-        regressor='plain', adapt_mass=True, dac_bits=0, constant_q_ratio=1.0,
+        regressor='plain', adapt_mass=True, dac_bits=0, constant_q_ratio=1.0, lost_hold_hz=0.0,
     )
     base.update(changes)
     return AscParameters(**base)
@@ -183,6 +183,55 @@ def test_lost_target_zero_torque_then_relock_with_recovery_gains_and_frozen_adap
     c.update(1.1, small, np.zeros(2), True)
     np.testing.assert_allclose(c.estimates['s'], 0.5 * small)
     assert np.any(c.w_hat != w) and np.any(c.m_hat != m)
+
+
+def test_lost_target_holds_the_joints_where_the_target_was_centred():
+    """lost_hold_hz: a PD loop on the joint angle at q_k − x̃_k of the last found sample, divided by m̂."""
+    c = AdaptiveSlidingController(hand_params(lost_hold_hz=2.0, model_damping=0.5))
+    for k in range(5):
+        c.update(0.1 * k, np.array([0.01 * k, -0.01 * k]), np.array([0.1, 0.2]), True)
+    m = c.m_hat.copy()
+    # lost: no joint state yet in the hold, so zero at once; then the PD torque at every joint state
+    np.testing.assert_array_equal(c.update(0.5, np.full(2, math.nan), np.array([0.12, 0.18]), False), [0, 0])
+    omega = 2.0 * math.pi * 2.0
+    kp, kd = omega**2, 1.4 * omega - 0.5
+    target = np.array([0.1 - 0.04, 0.2 + 0.04])
+    q, qd = np.array([0.11, 0.19]), np.array([0.3, -0.2])
+    u = c.inner_command(0.505, q, qd)
+    np.testing.assert_allclose(u, (kp * (target - q) - kd * qd) / m)
+    np.testing.assert_allclose(c.estimates['u'], [0.0, 0.0])
+    # a second lost frame keeps the same reference and returns the torque of the last joint state
+    np.testing.assert_allclose(c.update(0.6, np.full(2, math.nan), q, False), u)
+    np.testing.assert_allclose(c.inner_command(0.61, target, np.zeros(2)), [0.0, 0.0], atol=1e-12)
+    # re-lock: the law's own torque again, the hold gone
+    u_law = c.update(0.7, np.array([0.01, 0.0]), target, True)
+    np.testing.assert_allclose(c.inner_command(0.705, q, qd), u_law)
+
+
+def test_lost_target_hold_is_clipped_to_the_torque_the_rig_can_give():
+    c = AdaptiveSlidingController(hand_params(lost_hold_hz=5.0, torque_limit=(0.001, 0.002)))
+    c.update(0.0, np.array([0.3, -0.3]), np.zeros(2), True)
+    c.update(0.1, np.full(2, math.nan), np.zeros(2), False)
+    u = c.inner_command(0.105, np.zeros(2), np.zeros(2))
+    # the acceleration clip is the smaller of m̂·limit over both axes (1.0 and 4.0 rad/s² here)
+    accel = min(1000.0 * 0.001, 2000.0 * 0.002)
+    np.testing.assert_allclose(u, [-accel / 1000.0, accel / 2000.0])
+
+
+def test_lost_target_before_any_found_sample_holds_the_joint_where_it_is():
+    c = AdaptiveSlidingController(hand_params(lost_hold_hz=2.0))
+    c.update(0.0, np.full(2, math.nan), np.array([0.05, -0.02]), False)
+    here = c.inner_command(0.005, np.array([0.05, -0.02]), np.zeros(2))
+    np.testing.assert_allclose(here, [0, 0], atol=1e-12)
+    assert np.all(c.inner_command(0.01, np.array([0.06, -0.03]), np.zeros(2)) * [1, -1] < 0)
+
+
+def test_paper_preset_puts_out_zero_torque_while_lost():
+    assert ASC_PRESETS['paper'].lost_hold_hz == 0.0 and ASC_PRESETS['default'].lost_hold_hz > 0.0
+    c = AdaptiveSlidingController(ASC_PRESETS['paper'].replace(dac_bits=0))
+    c.update(0.0, np.array([0.01, 0.01]), np.zeros(2), True)
+    np.testing.assert_array_equal(c.update(0.1, np.full(2, math.nan), np.zeros(2), False), [0, 0])
+    np.testing.assert_array_equal(c.inner_command(0.105, np.array([0.1, 0.1]), np.ones(2)), [0, 0])
 
 
 def test_relock_ends_at_the_timeout_when_the_error_does_not_settle():
@@ -422,19 +471,25 @@ def test_closed_loop_paper_preset_diverges_at_10_hz():
 
 
 def test_closed_loop_relocks_within_seconds_after_a_two_second_occlusion():
-    """Yaw 0.5 Hz, converged, target hidden 50-52 s (zero torque: the joint coasts several degrees)."""
+    """Yaw 0.5 Hz, converged, target hidden 50-52 s: the joints held meanwhile, or coasting at zero torque."""
     from pantilt_tools.experiment.harness import LoopConfig, simulate
     from stewart_disturbance.waveforms import BaseMotion
 
     motion = BaseMotion.from_config({'ramp_s': 2.0, 'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': 0.5}]})
     config = LoopConfig(off_s=10.0, on_s=60.0, render=False, seed=2, occlusions=((50.0, 52.0),))
-    trace = simulate(config, motion, AdaptiveSlidingController(ASC_PRESETS['default']))
-    yaw = np.degrees(np.abs(trace.camera_angle[:, 0]))
-    assert not trace.diverged
-    assert np.max(yaw[(trace.t >= 50.0) & (trace.t < 53.0)]) > 3.0      # the loss really hurts
-    assert np.max(yaw[(trace.t >= 45.0) & (trace.t < 50.0)]) < 0.05     # converged before it
-    assert np.max(yaw[trace.t >= 52.0 + 8.0]) < 0.05                    # back within 8 s of re-lock
-    assert np.max(yaw[(trace.t >= 52.0 + 5.0) & (trace.t < 60.0)]) < 0.3  # most of the way within 5 s
+    peaks = {}
+    for hold_hz in (3.2, 0.0):
+        trace = simulate(config, motion, AdaptiveSlidingController(preset('default', lost_hold_hz=hold_hz)))
+        yaw = np.degrees(np.abs(trace.camera_angle[:, 0]))
+        assert not trace.diverged
+        assert np.max(yaw[(trace.t >= 45.0) & (trace.t < 50.0)]) < 0.05     # converged before it
+        assert np.max(yaw[trace.t >= 52.0 + 8.0]) < 0.05                    # back within 8 s of re-lock
+        peaks[hold_hz] = (np.max(yaw[(trace.t >= 50.0) & (trace.t < 52.0)]),
+                          np.max(yaw[(trace.t >= 52.0 + 4.0) & (trace.t < 60.0)]))
+    # held: the camera moves with the base (2°, and the coupling), not the degrees a coasting joint goes
+    assert peaks[3.2][0] < 3.0 < 6.0 < peaks[0.0][0]
+    # and the re-lock transient is smaller: most of the way back within 4 s (0.14° held, 0.34° coasting)
+    assert peaks[3.2][1] < 0.2 < peaks[0.0][1]
 
 
 def _sea_state_run(params):

@@ -254,8 +254,23 @@ def test_target_loss_gives_safe_output_and_relock(make_rig) -> None:
     assert rig.node.counts['lost_frames'] == 5
 
 
-def test_target_loss_with_asc_gives_zero_torque(make_rig) -> None:
+def test_target_loss_with_asc_holds_the_joints_where_the_target_was_centred(make_rig) -> None:
     rig = make_rig(controller='asc')
+    for k in range(1, 5):
+        rig.step(0.1 * k)                      # x̃ = 0.01 rad on both axes at q = 0: centred at q = −0.01
+    np.testing.assert_array_equal(rig.step(0.5, found=False), 0.0)   # no joint state in the hold yet
+    assert rig.node.state == 'target_lost'
+    rig.set_time(0.51)
+    away = rig.joint_state(0.51, (0.0, 0.0))
+    assert np.all(away < 0.0)                  # pulled towards −0.01 rad
+    rig.set_time(0.52)
+    there = rig.joint_state(0.52, (-0.01, -0.01))
+    # at the hold angle, at rest: the D/A code nearest zero (the modulator's error feedback may pay back one)
+    np.testing.assert_allclose(there, 0.0, atol=np.max(np.abs(away)) * 0.05)
+
+
+def test_target_loss_with_asc_and_lost_hold_off_gives_zero_torque(make_rig) -> None:
+    rig = make_rig(controller='asc', **{'asc.lost_hold_hz': 0.0})
     for k in range(1, 5):
         rig.step(0.1 * k)
     np.testing.assert_array_equal(rig.step(0.5, found=False), 0.0)
