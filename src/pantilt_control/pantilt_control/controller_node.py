@@ -205,6 +205,7 @@ class ControllerNode(ParameterRefusals, Node):
         self._compute = {'sum': 0.0, 'max': 0.0, 'n': 0}
         self._rate_mark = (time.monotonic(), 0, 0)
         self._loss_mark = (0, 0, 0)   # images, missed_frames, late_frames at the last diagnostics
+        self._order_mark: int | None = None   # out-of-order inputs at the last time reset (None: none yet)
         # ages (receipt - stamp) of the latest frames: the least is the loop's usual latency plus the offset
         # between the stamps' clock and the node's (a simulator behind the wall clock, another host's)
         self._frame_ages: deque[float] = deque(maxlen=LATE_WINDOW_FRAMES)
@@ -642,6 +643,7 @@ class ControllerNode(ParameterRefusals, Node):
     def _on_time_jump(self, jump: Any) -> None:
         """The clock went back: every stamp and receipt is forgotten, the law restarts, torque zero."""
         self._counts['time_resets'] += 1
+        self._order_mark = self._out_of_order()
         self._buffer.clear()
         self._last_image_t = None
         self._vision_receipt = None
@@ -652,6 +654,9 @@ class ControllerNode(ParameterRefusals, Node):
         self._start_law()
         self.get_logger().warning('time jumped back: inputs forgotten, the law restarted from its reset '
                                   'state')
+
+    def _out_of_order(self) -> int:
+        return self._counts['out_of_order_angles'] + self._counts['out_of_order_joint_states']
 
     def _rate_from_buffer(self, t: float, q: np.ndarray) -> np.ndarray:
         latest = self._buffer.latest
@@ -725,6 +730,11 @@ class ControllerNode(ParameterRefusals, Node):
             'diverged': self._diverged(),
             'vision_loss_ratio': round(lost / expected, 4) if expected else 0.0,
             **self._counts,
+            # inputs refused as out of order since the clock last jumped back: those sent on the new time
+            # before this node's clock jumped are refused and counted before it (correctly: their stamps
+            # are behind the clock); any after it would be stale time kept
+            'out_of_order_since_time_reset': (self._out_of_order() - self._order_mark
+                                              if self._order_mark is not None else 0),
             'state_file': self._state_file or 'off', 'warm_start': self._warm_start,
             'state_saves': self._state_saves, 'state_save_errors': self._state_save_errors,
             'clock_refused': getattr(self.executor, 'clock_refused', 0),   # pantilt_runtime's executor

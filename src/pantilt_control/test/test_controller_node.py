@@ -539,3 +539,34 @@ def test_a_law_rebuilt_before_the_first_sample_drops_the_saved_state(make_rig, t
     rig.step(2.5)
     assert rig.node.law.samples == 1
     assert 'rebuilt with other parameters' in _diagnostic(rig)['warm_start']
+
+
+def test_time_jumping_back_resets_the_node_and_counts_what_came_before_it_apart(make_rig) -> None:
+    """A simulator restarted under the node: inputs of the new time that come before this node's clock
+    jumps are refused as out of order (behind its stamps); after the jump nothing is, and the law restarts.
+    """
+    rig = make_rig(controller='asc')
+    for k in range(10, 15):
+        rig.step(0.1 * k)
+    assert rig.node.law.samples == 5
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['time_resets'] == '0' and status['out_of_order_since_time_reset'] == '0'
+    # the new simulator's first frame and joint state (stamps near 0) reach the node before its /clock
+    rig.joint_state(0.05)
+    rig.frame(0.1, 0.01, -0.01)
+    assert rig.node.counts['out_of_order_angles'] == 1
+    assert rig.node.counts['out_of_order_joint_states'] == 1
+    rig.set_time(0.1)                         # now its clock jumps back
+    assert rig.node.counts['time_resets'] == 1
+    assert rig.node.law.samples == 0          # restarted from its reset state
+    for k in range(2, 6):
+        rig.step(0.1 * k)
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['time_resets'] == '1'
+    assert status['out_of_order_angles'] == '1' and status['out_of_order_joint_states'] == '1'
+    assert status['out_of_order_since_time_reset'] == '0'
+    assert rig.node.state == 'running'
+    # an input still behind after the reset counts there
+    rig.frame(0.3, 0.01, -0.01)
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['out_of_order_since_time_reset'] == '1'

@@ -599,9 +599,14 @@ def time_jump(directory: Path, relock: bool = True, progress: TextIO | None = No
         probe.collect(2.0)
         after = {k: probe.counter('controller', k) or 0 for k in before}
         growth = {k: after[k] - before[k] for k in ('out_of_order_angles', 'out_of_order_joint_states')}
+        # inputs of the new time that reach the controller before its own /clock has jumped are behind its
+        # stamps and refused (rightly: each subscription matches the new simulator on its own); once its
+        # clock has jumped, none may be (that would be stale time kept)
+        since = probe.counter('controller', 'out_of_order_since_time_reset')
         result.details['out_of_order_growth'] = growth
-        result.check(all(v <= 5 for v in growth.values()),
-                     f'inputs refused as out of order after the jump: {growth} (stale time kept)')
+        result.details['out_of_order_since_reset'] = since
+        result.check(since == 0, f'inputs refused as out of order after the controller reset on the jump: '
+                                 f'{since} (stale time kept; before its reset: {growth})')
         base = probe.wait_for(lambda: probe.status_since(
             'hardware', t_restart, lambda s: s.values.get('base_motion') == 'interpolated'),
             DIAGNOSTICS_WAIT_S + 3.0)
@@ -618,7 +623,11 @@ def time_jump(directory: Path, relock: bool = True, progress: TextIO | None = No
             probe.collect(3.0)
             result.check(_wait_running(session),
                          f'the loop did not run after the bad /clock ({_state(session)})')
-        result.lost = 'the rig\'s and the law\'s state (both start again at sim time 0)'
+        since = result.details.get('out_of_order_since_reset')
+        refused = sum(result.details.get('out_of_order_growth', {}).values()) - (since or 0)
+        result.lost = ('the rig\'s and the law\'s state (both start again at sim time 0); '
+                       f'{refused} inputs of the new time refused as out of order before the controller\'s '
+                       f'clock jumped, {since} after')
         down = [n for n in NODE_NAMES if not session.graph.alive(n)]
         result.check(not down, f'{down} died')
         _crashes(session, result)
