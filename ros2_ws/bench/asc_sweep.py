@@ -12,6 +12,7 @@ Usage (in the sourced shell, from /work/main):
     python ros2_ws/bench/asc_sweep.py render      # one case with rendered images and the real tracker
     python ros2_ws/bench/asc_sweep.py long        # 600 s on: drift without the σ-modification
     python ros2_ws/bench/asc_sweep.py broadband   # sea-state base motion, alone and with a 2° tone at 0.45 Hz
+    python ros2_ws/bench/asc_sweep.py restart     # the disturbance node killed and restarted (fault suite)
 
 Every run: 2° per tone, 30 s off then 90 s on, attenuation of the true pointing error (camera angle) over
 the last 30 s of each phase, render=False (vision noise 6e-5 rad) unless stated, seed 0.
@@ -252,10 +253,59 @@ def section_broadband() -> None:
                   f'f {np.round(ctl.frequencies_hz, 4)}')
 
 
+class RestartedMotion:
+    """The fault suite's kill-disturbance in-process.
+
+    ``motion`` until ``stop_s``, the base held there for ``hold_s`` (the hardware keeps the last angle, at
+    rest), then a new ``motion`` from its own time 0 (phase and ramp-in restarted), as a restarted
+    disturbance node sends it.
+    """
+
+    def __init__(self, motion: BaseMotion, stop_s: float, hold_s: float) -> None:
+        self.motion, self.stop_s, self.back_s = motion, stop_s, stop_s + hold_s
+
+    def sample(self, t):
+        """The :meth:`BaseMotion.sample` of the sequence."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        before = self.motion.sample(np.minimum(t, self.stop_s))
+        after = self.motion.sample(np.maximum(t - self.back_s, 0.0))
+        early, held = t < self.stop_s, (t >= self.stop_s) & (t < self.back_s)
+        value = np.where(early | held, before.value, after.value)
+        rate = np.where(early, before.rate, np.where(held, 0.0, after.rate))
+        accel = np.where(early, before.accel, np.where(held, 0.0, after.accel))
+        return type(before)(value, rate, accel)
+
+
+def first_window_at(trace, start_s: float, off_rms: np.ndarray, db: float = 30.0,
+                    length_s: float = 4.0) -> float:
+    """Time from ``start_s`` to the end of the first ``length_s`` window at ≥ ``db`` on both axes, s."""
+    for begin in np.arange(start_s, trace.t[-1] - length_s, 0.1):
+        mask = (trace.t >= begin) & (trace.t < begin + length_s)
+        rms = np.sqrt(np.mean(trace.camera_angle[mask] ** 2, axis=0))
+        if np.all(20.0 * np.log10(off_rms / rms) >= db):
+            return float(begin + length_s - start_s)
+    return math.nan
+
+
+def section_restart() -> None:
+    """Both axes 0.5 Hz; at 80 s the base is held 3 s, then the disturbance starts again from phase 0."""
+    motion = BaseMotion.from_config({'ramp_s': 2.0, 'yaw': [{'amplitude_deg': 2.0, 'frequency_hz': 0.5}],
+                                     'pitch': [{'amplitude_deg': 2.0, 'frequency_hz': 0.5}]})
+    variants = (('default', preset('default')),
+                ('no change detection', preset('default', freq_change_ratio=0.0)))
+    for name, p in variants:
+        cfg = LoopConfig(off_s=30.0, on_s=110.0, render=False, seed=1)
+        trace = simulate(cfg, RestartedMotion(motion, 80.0, 3.0), AdaptiveSlidingController(p))
+        off = np.sqrt(np.mean(trace.camera_angle[(trace.t >= 10.0) & (trace.t < 30.0)] ** 2, axis=0))
+        print(f'{name:22s} 30 dB (4-s window) {first_window_at(trace, 83.0, off):.1f} s after the restart; '
+              f'{first_window_at(trace, 30.0, off):.1f} s after switch-on')
+
+
 def main() -> None:
     """Run one section."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sections = ['paper', 'table', 'ablation', 'custom', 'gain', 'relock', 'render', 'long', 'broadband']
+    sections = ['paper', 'table', 'ablation', 'custom', 'gain', 'relock', 'render', 'long', 'broadband',
+                'restart']
     parser.add_argument('section', choices=sections)
     parser.add_argument('--rate', type=float, default=10.0, help='frame rate for "table", frames/s')
     args = parser.parse_args()

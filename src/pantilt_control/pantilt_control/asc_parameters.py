@@ -109,6 +109,9 @@ class AscParameters:
             the two halves of the estimator's window, 1.
         freq_min_persistence: estimates in a row a tone must pass the tonal test before a basis pair is
             placed on it. When no tone passes, the ASC runs on its feedback terms (and the constant).
+        freq_change_ratio: the estimator's change detection (``change_ratio`` of
+            :class:`~pantilt_control.frequency.FrequencyEstimatorParameters`): the window restarts when the
+            base angle departs from the last estimate's model by this many times its residual (0 = off).
         relock_lambda: λ of eq. 6 during the re-lock transient (after a target loss), 1/s (> 0).
         relock_eta: η of eq. 9 during the re-lock transient, rad/s² (> 0); the boundary layer φ is kept.
             The default pair (1.5, 1.5) puts the sampled loop's slowest pole at 0.925 per frame at 10
@@ -193,6 +196,7 @@ class AscParameters:
     freq_min_purity_db: float = 10.0
     freq_max_incoherence: float = 0.4
     freq_min_persistence: int = 10
+    freq_change_ratio: float = 20.0
     relock_lambda: float = 1.5
     relock_eta: float = 1.5
     relock_settle_rad: float = 3.0e-4
@@ -279,6 +283,7 @@ class AscParameters:
             min_purity_db=self.freq_min_purity_db,
             max_incoherence=self.freq_max_incoherence,
             min_persistence=self.freq_min_persistence,
+            change_ratio=self.freq_change_ratio,
         )
 
     def replace(self, **changes: Any) -> AscParameters:

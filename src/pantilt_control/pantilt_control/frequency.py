@@ -88,6 +88,21 @@ class FrequencyEstimatorParameters:
             ``min_persistence`` (1 ≤ strong_persistence ≤ min_persistence).
         hold_misses: a confirmed tone missing from this many estimates in a row is forgotten (and needs
             ``min_persistence`` passes again); before that it is reported again as soon as it is back (≥ 1).
+        change_ratio: change detection. When the last estimate's components all passed the tonal test (or
+            it has none: a base at rest), the samples that came after it are compared with its model
+            extrapolated (constant, trend and the tones): when their RMS departure exceeds this many times
+            the model's residual RMS over its own window and ``change_min_share`` of the strongest
+            component's amplitude, the disturbance has changed (the
+            base stopped or started, a tone stepped, its phase restarted) and the window restarts at them,
+            so the next estimates see only the new motion instead of a mix of old and new, which the tonal
+            test's two halves reject as incoherent until the old part has left the window (≥ 0; 0 = off).
+            Until a fit of the new motion passes the tonal test (at most ``window_s``), the window is kept
+            to 2 × ``min_span_s``: the 2-s ramp of a restarted disturbance, fitted as two beating tones,
+            then leaves it within seconds.
+            Fits that do not extrapolate are not judged: one with a broadband component, or with components
+            on less than half of ``window_s`` (a sea state departed from such fits by up to 700 times their
+            residual). A tone that stops departs by hundreds of times the residual of its fit.
+        change_min_share: that share of the strongest tone's amplitude, 1 (≥ 0).
     """
 
     window_s: float = 20.0
@@ -109,6 +124,8 @@ class FrequencyEstimatorParameters:
     hold_misses: int = 20
     strong_purity_db: float = 50.0
     strong_persistence: int = 2
+    change_ratio: float = 20.0
+    change_min_share: float = 0.2
 
     def __post_init__(self) -> None:
         """Validate the fields.
@@ -175,6 +192,10 @@ class FrequencyEstimatorParameters:
             raise FrequencyError(
                 f'freq min_persistence: must be an integer >= 1, got {self.min_persistence!r}'
             )
+        for name in ('change_ratio', 'change_min_share'):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0.0):
+                raise FrequencyError(f'freq {name}: must be finite and >= 0, got {value!r}')
         if not 0.0 <= self.relative_amplitude <= 1.0:
             raise FrequencyError(
                 f'freq relative_amplitude: must be in [0, 1], got {self.relative_amplitude!r}'
@@ -193,6 +214,9 @@ class ToneEstimate:
         incoherence: tonal test (b) per tone, 1, shape (K,).
         tonal: whether each tone passed both tests, shape (K,) bool.
         channel_purity_db: purity per tone and channel, dB, shape (K, C).
+        center_s: the time origin of the model, s (the middle of the window).
+        coefficients: the least-squares model, rows constant, trend (per s), then a cosine and a sine per
+            tone in the order of ``frequencies_hz``; one column per channel, shape (2 + 2K, C).
     """
 
     frequencies_hz: np.ndarray
@@ -202,6 +226,13 @@ class ToneEstimate:
     incoherence: np.ndarray = field(default_factory=lambda: np.zeros(0))
     tonal: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     channel_purity_db: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    center_s: float = 0.0
+    coefficients: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def predict(self, t: ArrayLike) -> np.ndarray:
+        """The model at times ``t`` (s): (N, C) in the unit of the samples (needs ``coefficients``)."""
+        tt = np.asarray(t, dtype=float).ravel() - self.center_s
+        return _design(tt, self.frequencies_hz) @ self.coefficients
 
     @property
     def tonal_frequencies_hz(self) -> np.ndarray:
@@ -293,14 +324,17 @@ def estimate_tones(t: ArrayLike, y: ArrayLike, params: FrequencyEstimatorParamet
         if close or new_amp < params.min_amplitude or new_amp < params.relative_amplitude * strongest:
             break
         accepted, coef, resid = refined, coef_t, resid_t
+    center = 0.5 * float(t[0] + t[-1])
     if accepted.size == 0:
-        return ToneEstimate(np.zeros(0), np.zeros((0, y.shape[1])), float(np.sqrt(np.mean(resid**2))))
+        return ToneEstimate(np.zeros(0), np.zeros((0, y.shape[1])), float(np.sqrt(np.mean(resid**2))),
+                            center_s=center, coefficients=coef)
     amps = np.hypot(coef[2::2], coef[3::2])
     order = np.argsort(accepted)
+    pairs = np.stack([np.r_[2 + 2 * k, 3 + 2 * k] for k in order]).ravel()
     purity, incoherence, channel_purity = tonality(t, y, accepted[order], params.purity_band_bins)
     tonal = (purity >= params.min_purity_db) & (incoherence <= params.max_incoherence)
     return ToneEstimate(accepted[order], amps[order], float(np.sqrt(np.mean(resid**2))),
-                        purity, incoherence, tonal, channel_purity)
+                        purity, incoherence, tonal, channel_purity, center, coef[np.r_[0, 1, pairs]])
 
 
 def tonality(t: ArrayLike, y: ArrayLike, frequencies_hz: ArrayLike,
@@ -399,6 +433,10 @@ class FrequencyEstimator:
         self.latest: ToneEstimate | None = None
         self.estimates_made = 0
         self.restarts = 0
+        self.changes = 0
+        self._fitted_until: float | None = None   # the last sample time of the latest estimate, s
+        self._fitted_span = 0.0                    # the span of the window it was fitted on, s
+        self._changed_at: float | None = None      # a change seen then: a short window until a clean fit
         self._streak: list[tuple[float, float, int, int, int]] = []
         self._confirmed = np.zeros(0)
         self._channels = np.zeros((0, self.channels), dtype=bool)
@@ -490,6 +528,33 @@ class FrequencyEstimator:
                                   dtype=bool).reshape(len(rows), self.channels)
         self.rejected += int(estimate.frequencies_hz.size - estimate.tonal_frequencies_hz.size)
 
+    def _changed(self) -> bool:
+        """``change_ratio``: the samples since the last estimate depart from its model; restart at them."""
+        p = self.params
+        model, until, span = self.latest, self._fitted_until, self._fitted_span
+        if p.change_ratio <= 0.0 or model is None or until is None:
+            return False
+        if model.coefficients.shape[0] != 2 + 2 * model.frequencies_hz.size or not np.all(model.tonal):
+            return False   # a fit with broadband components in it does not extrapolate (a sea state)
+        if model.frequencies_hz.size and span < 0.5 * p.window_s:
+            return False   # nor does one of a few components on a short window
+        times = np.fromiter(self._t, float)
+        new = times > until
+        if np.count_nonzero(new) < 3:
+            return False
+        values = np.stack(self._y)[new]
+        departure = float(np.sqrt(np.mean((values - model.predict(times[new])) ** 2)))
+        strongest = float(np.max(model.amplitudes)) if model.amplitudes.size else 0.0
+        if departure <= p.change_ratio * model.residual_rms or departure <= p.change_min_share * strongest:
+            return False
+        while self._t and self._t[0] <= until:
+            self._t.popleft()
+            self._y.popleft()
+        self.changes += 1
+        self._fitted_until = None
+        self._changed_at = until
+        return True
+
     def window(self) -> tuple[np.ndarray, np.ndarray]:
         """The buffered samples: times (N,), s, and values (N, channels), unit of the samples."""
         if not self._t:
@@ -510,9 +575,16 @@ class FrequencyEstimator:
             self._t.clear()
             self._y.clear()
             self.restarts += 1
+            self._fitted_until = None
         self._t.append(float(t))
         self._y.append(value)
-        while self._t and self._t[0] < t - self.params.window_s:
+        length = self.params.window_s
+        if self._changed_at is not None:
+            if t - self._changed_at < self.params.window_s:
+                length = min(length, 2.0 * self.params.min_span_s)
+            else:
+                self._changed_at = None
+        while self._t and self._t[0] < t - length:
             self._t.popleft()
             self._y.popleft()
 
@@ -527,8 +599,14 @@ class FrequencyEstimator:
         if self._next_estimate is not None and t < self._next_estimate:
             return False
         self._next_estimate = t + self.params.update_interval_s
+        if self._changed():
+            return False
         times = np.fromiter(self._t, float)
         self.latest = estimate_tones(times, np.stack(self._y), self.params)
+        self._fitted_until = float(times[-1])
+        self._fitted_span = float(times[-1] - times[0])
+        if self._changed_at is not None and self.latest.tonal.size and np.all(self.latest.tonal):
+            self._changed_at = None   # a clean fit of the new motion: the window grows again
         self._update_streaks(self.latest, 1.0 / max(times[-1] - times[0], 1e-9))
         self.estimates_made += 1
         return True

@@ -121,10 +121,77 @@ def test_a_hole_in_the_samples_restarts_the_window_and_the_last_estimate_is_kept
     assert before and all(f.size == 1 and abs(f[0] - 0.5) < 1e-3 for _, f in confirmed)
 
 
+def _stream_until(params, signal, duration_s, seed=3):
+    est = FrequencyEstimator(params, channels=1)
+    rng = np.random.default_rng(seed)
+    made = []
+    for k in range(int(duration_s * 10)):
+        t = 0.1 * k
+        est.add(t, [signal(t) + rng.normal(0, NOISE_RAD)])
+        if est.poll(t):
+            made.append((t, est.frequencies_hz, est._t[0]))
+    return est, made
+
+
+def test_a_tone_that_stops_restarts_the_window_at_once():
+    """change_ratio: the base stops at 40 s; the window restarts within one estimate, not 20 s later."""
+    params = FrequencyEstimatorParameters(update_interval_s=0.5, min_span_s=3.0)
+
+    def stopping(t):
+        return tones(min(t, 40.0), [(2 * DEG, 0.5, 0.0)])
+
+    est, made = _stream_until(params, stopping, 60.0)
+    assert est.changes >= 1
+    first_after = next(start for t, _, start in made if t > 40.0 and start > 35.0)
+    assert first_after >= 40.0 - 0.5              # the window holds only the motion after the stop
+    assert not [t for t, f, _ in made if t > 40.0 + 3.0 + 1.0 and f.size]   # nothing reported after it
+    off = FrequencyEstimatorParameters(update_interval_s=0.5, min_span_s=3.0, change_ratio=0.0)
+    est_off, made_off = _stream_until(off, stopping, 60.0)
+    assert est_off.changes == 0
+    assert all(start < 40.0 for t, _, start in made_off if t < 60.0 - 20.0 - 1.0)   # old samples kept 20 s
+
+
+def test_a_tone_whose_phase_restarts_is_confirmed_again_within_seconds():
+    """The base held 3 s, then the tone again from phase 0 with a 2-s ramp (a disturbance node restarted):
+    the 0.5-Hz tone is reported again within 8 s of the restart; without change detection the window
+    mixes the two phases and rejects the tone for longer (measured 14 s of wrong tones or none)."""
+    params = FrequencyEstimatorParameters(update_interval_s=0.5, min_span_s=3.0)
+
+    def restarted(t):
+        if t < 40.0:
+            return tones(t, [(2 * DEG, 0.5, 0.0)])
+        if t < 43.0:
+            return tones(40.0, [(2 * DEG, 0.5, 0.0)])
+        ramp = min((t - 43.0) / 2.0, 1.0)
+        return tones(40.0, [(2 * DEG, 0.5, 0.0)]) + ramp * tones(t - 43.0, [(2 * DEG, 0.5, 0.0)])
+
+    def back_at(made):
+        return next((t for t, f, _ in made if t > 43.0 and f.size == 1 and abs(f[0] - 0.5) < 5e-3
+                     and all(g.size == 1 and abs(g[0] - 0.5) < 5e-3 for tt, g, _ in made if tt >= t)), None)
+
+    est, made = _stream_until(params, restarted, 80.0)
+    _, made_off = _stream_until(FrequencyEstimatorParameters(update_interval_s=0.5, min_span_s=3.0,
+                                                                   change_ratio=0.0), restarted, 80.0)
+    assert est.changes >= 2                       # the stop and the restart
+    assert back_at(made) is not None and back_at(made) <= 43.0 + 8.0
+    assert back_at(made_off) is None or back_at(made_off) > back_at(made) + 4.0
+
+
+def test_a_tone_in_broadband_motion_restarts_nothing():
+    """Fits with broadband components are not judged: a 2° tone in 1° RMS of sea, no change in 90 s."""
+    for seed in (3, 5, 7, 11):
+        t = np.arange(900) / RATE_HZ
+        y = sea_like(90, 1 * DEG, seed)[:, 0] + 2 * DEG * np.sin(2 * math.pi * 0.45 * t + 0.7)
+        est, _ = stream(y, FrequencyEstimatorParameters(update_interval_s=0.5, min_span_s=3.0))
+        assert est.changes == 0, seed
+
+
 @pytest.mark.parametrize(
     'kwargs, field',
     [
         ({'window_s': 0.0}, 'window_s'),
+        ({'change_ratio': -1.0}, 'change_ratio'),
+        ({'change_min_share': math.nan}, 'change_min_share'),
         ({'update_interval_s': -1.0}, 'update_interval_s'),
         ({'min_span_s': 30.0}, 'min_span_s'),
         ({'min_hz': 0.0}, 'min_hz'),
