@@ -519,7 +519,8 @@ class AdaptiveSlidingController:
         constant, a trend and one cosine/sine pair per active slot frequency (times from now, so the
         complex amplitude Θ is the tone's at the basis time). The motor must supply the acceleration
         D = (−ω² + jbω)·Θ (q = −θ in x'' = θ'' + m·u − b·q'); the torque of a sample is applied from
-        loop_delay_frames·T after it, held T, through the actuator lag, so d̂ must lead by that path:
+        loop_delay_frames·T after it, held T (not with ``inner_feedforward``, whose d̂ follows the basis
+        between samples: the hold factor is then 1), through the actuator lag, so d̂ must lead by that path:
         D̂ = D / (e^{−jωDT}·(1 − e^{−jωT})/(jωT)·1/(1 + jωτ)). With the slot's phase φ now,
         d̂ = √2·(w_c cos φ + w_s sin φ) = Re{D̂·e^{j(φ' − φ)}} gives w_c = Re C/√2, w_s = −Im C/√2 for
         C = D̂·e^{−jφ}. Only the axes on which the tone stands out get weights.
@@ -551,8 +552,8 @@ class AdaptiveSlidingController:
             w = omega[j]
             theta = coef[2 + 2 * j] - 1j * coef[3 + 2 * j]            # per axis, complex, rad
             accel = (-w * w + 1j * p.model_damping * w) * theta
-            path = (np.exp(-1j * w * p.loop_delay_frames * T) * (1.0 - np.exp(-1j * w * T)) / (1j * w * T)
-                    / (1.0 + 1j * w * p.model_actuator_lag_s))
+            hold = 1.0 if p.inner_feedforward else (1.0 - np.exp(-1j * w * T)) / (1j * w * T)
+            path = np.exp(-1j * w * p.loop_delay_frames * T) * hold / (1.0 + 1j * w * p.model_actuator_lag_s)
             c = accel / path * np.exp(-1j * phases[slot])
             axes = self._slot_axes[slot]
             self.w_hat[:, 1 + 2 * slot] = np.where(axes, c.real / math.sqrt(2.0), 0.0)

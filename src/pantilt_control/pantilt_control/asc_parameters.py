@@ -146,8 +146,10 @@ class AscParameters:
             each joint-state call (u − (ŵ·z(t − D) − d̂_k)/m̂, D the loop delay) instead of being held
             from the last sample. A lost or late frame then holds only the feedback terms: on the
             Dynamixel rig three lost frames in 20 s cost 45.1 dB instead of 28.5 (clean: 57.8 dB instead
-            of 58.9; ``ros2_ws/bench/bench_lost_frames.py``, docs/hardware.md). Off by default (the
-            paper's cells were measured with the held torque).
+            of 58.9; ``ros2_ws/bench/bench_lost_frames.py``, docs/hardware.md); on the reference rig
+            (paper-yaw-0.5) three lost frames in 30 s 45.4 dB instead of 23.7, clean 58.4 dB either way.
+            On by default since 2026-12-25 (docs/asc.md); the paper preset holds the torque (the
+            paper's zero-order hold).
         lost_hold_hz: while the target is lost the joints are held by a PD loop on the RVDT angles and
             rates (:class:`pantilt_control.inner_loop.InnerPositionLoop`, the AVC's inner loop, at every
             joint-state sample) of this natural frequency, Hz, damping 0.7, divided by m̂: at q_k − x̃_k,
@@ -207,7 +209,7 @@ class AscParameters:
     gap_frames: float = 3.0
     warm_start: bool = False
     warm_start_window_s: float = 10.0
-    inner_feedforward: bool = False
+    inner_feedforward: bool = True
     lost_hold_hz: float = 3.2
 
     def __post_init__(self) -> None:
@@ -311,6 +313,7 @@ class AscParameters:
 PAPER = AscParameters(
     relock_timeout_s=0.0,
     lost_hold_hz=0.0,
+    inner_feedforward=False,
     sliding_lambda=0.1,
     eta=10.0,
     phi=0.1,

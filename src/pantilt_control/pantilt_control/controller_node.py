@@ -516,8 +516,11 @@ class ControllerNode(ParameterRefusals, Node):
         """ASC, the next frame lost (``OVERDUE_FRAMES`` periods late): the torque along its line, else None.
 
         At most ``EXTRAPOLATE_MAX_FRAMES`` periods on; after that the held torque, until the input goes stale.
+        Not with ``asc.inner_feedforward``: the law's own ``inner_command`` then follows the basis between
+        frames, which is exact for the d̂ term where a line is not.
         """
-        if len(self._u_history) < 2:
+        follows_basis = getattr(getattr(self._law, 'params', None), 'inner_feedforward', False)
+        if len(self._u_history) < 2 or follows_basis:
             return None
         (_, t0, u0), (receipt, t1, u1) = self._u_history
         late = (now - receipt) * self._frame_rate

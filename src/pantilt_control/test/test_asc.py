@@ -28,6 +28,7 @@ def hand_params(**changes):
         sliding_lambda=0.5, eta=0.2, phi=0.1, m_hat0=(1000.0, 2000.0), m_lower=(100.0, 200.0),
         q_inv=2.0, rho_inv=(1e6, 1e6), basis='fixed', n_terms=3, fundamental_hz=0.25,
         regressor='plain', adapt_mass=True, dac_bits=0, constant_q_ratio=1.0, lost_hold_hz=0.0,
+        inner_feedforward=False,
     )
     base.update(changes)
     return AscParameters(**base)
@@ -565,15 +566,15 @@ def test_warm_start_window_must_be_positive(window):
 
 
 # -- inner_feedforward: the d̂ term between two samples ------------------------------------------------
-def test_inner_feedforward_follows_the_basis_between_samples_and_is_off_by_default():
+def test_inner_feedforward_follows_the_basis_between_samples_on_by_default_not_in_the_paper_preset():
     def run(**changes):
         c = AdaptiveSlidingController(hand_params(loop_delay_frames=1.0, **changes))
         for k, e in enumerate(([0.01, -0.02], [0.012, -0.018], [0.013, -0.017])):
             c.update(0.1 * k, np.array(e), np.zeros(2), True)
         return c
 
-    held = run()
-    assert not AscParameters().inner_feedforward
+    held = run(inner_feedforward=False)
+    assert AscParameters().inner_feedforward and not ASC_PRESETS['paper'].inner_feedforward
     np.testing.assert_allclose(held.inner_command(0.25, np.zeros(2), np.zeros(2)), held.estimates['u'])
     c = run(inner_feedforward=True)
     u_k, d_k, w, m = c.estimates['u'], c.estimates['d_hat'], c.w_hat.copy(), c.m_hat.copy()

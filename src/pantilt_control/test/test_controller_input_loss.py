@@ -178,6 +178,8 @@ def test_stamps_behind_the_nodes_clock_by_a_constant_are_not_late(rig) -> None:
 
 
 def test_asc_torque_goes_on_along_its_line_while_a_frame_is_overdue(rig) -> None:
+    result = rig.node.set_parameters([Parameter('asc.inner_feedforward', value=False)])
+    assert result[0].successful
     rig.frame(0.1, error=0.01)
     u1 = np.array(rig.node.law.estimates['u'])
     rig.frame(0.2, error=0.02)
@@ -197,3 +199,14 @@ def test_asc_torque_goes_on_along_its_line_while_a_frame_is_overdue(rig) -> None
     assert not np.allclose(rig.efforts[-1], u2 + (u2 - u1))
     rig.joint_states(0.45, 0.75)          # frames lost for good: two periods on the line at most, then held
     assert rig.node.counts['extrapolated_frames'] == 3
+
+
+def test_asc_with_inner_feedforward_follows_its_basis_while_a_frame_is_overdue(rig) -> None:
+    """The default: no line; the law's inner_command (the d̂ term along the basis) for every joint state."""
+    assert rig.node.law.params.inner_feedforward
+    rig.frame(0.1, error=0.01)
+    rig.frame(0.2, error=0.02)
+    rig.joint_states(0.21, 0.39)          # the frame of 0.3 s is lost
+    assert rig.node.counts['extrapolated_frames'] == 0
+    expected = rig.node.law.inner_command(0.39, np.zeros(2), np.zeros(2))
+    np.testing.assert_allclose(rig.efforts[-1], expected, rtol=1e-9)
