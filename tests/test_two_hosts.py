@@ -5,8 +5,9 @@ controller's acks of images at the frame rate, torque applied, the controller ru
 loss into the controller's namespace (still acting, the loss reported on /diagnostics), and, with the
 link cut, the hardware's watchdog takes the torque off; once the link is healed control comes back.
 Then the script is stopped with SIGINT: every node gone, both namespaces removed. Also the delaying link
-alone (TAP devices and the relay): a UDP echo's round trip, total loss and a cut. Needs root, network
-namespaces and iptables: skipped with the reason where they are missing.
+alone (TAP devices and the relay): a UDP echo's round trip, total loss and a cut, and the relay's random
+loss. Needs root and network namespaces (the loss: iptables, or the relay where iptables is missing):
+skipped with the reason where they are missing.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.graph, pytest.mark.long]   # namespaces and iptables, 30 s: make test-long
+pytestmark = [pytest.mark.graph, pytest.mark.long]   # namespaces, 30 s: make test-long
 
 pytest.importorskip('rclpy')
 from graph_support import LaunchedScript, gone  # noqa: E402
@@ -41,7 +42,7 @@ LINK = re.compile(r'\[launch\] link: (loss|loss off|cut|heal) at')
 
 @pytest.fixture(scope='module', autouse=True)
 def can_run():
-    missing = missing_requirements(iptables=True)
+    missing = missing_requirements()
     if missing:
         pytest.skip('; '.join(missing))
     for package, executable in [('pantilt_hw', 'hardware'), ('pantilt_vision', 'tracker'),
@@ -108,7 +109,8 @@ def test_loop_across_two_namespaces_survives_loss_and_a_cut_link(two_hosts):
     for name, pid in pids.items():
         assert gone(pid), f'{name} (pid {pid}) left behind'
     assert _namespaces(two_hosts.proc.pid) == [], 'the script left its namespaces behind'
-    assert 'link veth' in text and 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET' in text, text
+    # a veth pair, or the relay where the loss cannot be an iptables rule
+    assert re.search(r'link (veth|relay) ', text) and 'ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET' in text, text
     # across the link: the controller's acks of images at the frame rate, torque applied, running
     clean = phases['clean']
     assert any(p['acks_hz'] >= 8.0 and _acting(p) and p['controller'].get('state') == 'running'
@@ -124,7 +126,7 @@ def test_loop_across_two_namespaces_survives_loss_and_a_cut_link(two_hosts):
                for p in cut), json.dumps(cut)
     # healed: fresh commands, the watchdog released, control acting again
     assert _healed(phases), json.dumps(phases['heal'])
-    assert 'loss rule dropped' in text and 'link counters' in text, text
+    assert 'the loss (' in text and 'link counters' in text, text
 
 
 _ECHO = '''

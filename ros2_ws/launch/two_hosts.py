@@ -5,7 +5,8 @@ hardware (sim backend, wall clock) + tracker + disturbance in the rig's namespac
 other; they find each other over the link (``--discovery subnet``: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 and multicast; ``static-peers``: LOCALHOST plus ROS_STATIC_PEERS=<the other side's address>). The
 controller's side has no shared-memory transport (UDP only), so everything it exchanges crosses the link.
-``--loss P`` drops packets entering the controller's namespace at random (iptables statistic match);
+``--loss P`` drops packets entering the controller's namespace at random (iptables statistic match; where
+iptables is not installed, the link is the relay below with no delay, which drops those frames at random);
 ``--delay-ms D`` makes the link two TAP devices bridged by a relay that holds every frame D ms each way
 (this kernel has no netem). Needs root. Everything made is removed at exit.
 
@@ -246,9 +247,11 @@ def run(args: argparse.Namespace, hosts: TwoHosts, tmp: Path) -> int:
         counters = hosts.counters()
         launch.log('link counters: ' + ', '.join(
             f'{side} rx {c.rx_bytes} B / tx {c.tx_bytes} B' for side, c in counters.items())
-            + (f'; loss rule dropped {hosts.dropped_packets()} packets' if args.loss > 0 else ''))
+            + (f'; the loss ({hosts.loss_via}) dropped {hosts.dropped_packets()} '
+               f'{"frames" if hosts.loss_via == "relay" else "packets"}' if args.loss > 0 else ''))
     if result_line is not None:
-        result_line.update({'loss': args.loss, 'delay_ms': args.delay_ms, 'link': hosts.kind,
+        result_line.update({'loss': args.loss, 'loss_via': hosts.loss_via, 'delay_ms': args.delay_ms,
+                            'link': hosts.kind,
                             'discovery': args.discovery,
                             'controller_rx_bytes': counters['controller'].rx_bytes,
                             'controller_tx_bytes': counters['controller'].tx_bytes})
@@ -289,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f'--delay-ms: >= 0 expected, got {args.delay_ms}')
     if args.heal_at is not None and (args.cut_at is None or args.heal_at <= args.cut_at):
         parser.error('--heal-at needs an earlier --cut-at')
-    missing = missing_requirements(iptables=args.loss > 0)
+    missing = missing_requirements()   # loss: iptables, or the relay where it is missing
     if missing:
         print(f'{parser.prog}: cannot run here: {"; ".join(missing)}', file=sys.stderr)
         return 1

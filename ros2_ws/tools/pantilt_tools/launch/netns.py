@@ -4,13 +4,15 @@
 controller, joins them by a link and removes everything again (namespaces, link, rules) on exit, also
 after an error. The link is a veth pair, or, with a delay, two TAP devices bridged by
 ``pantilt_tools.launch.tap_relay`` (a process that holds every frame for the delay: this kernel has no
-``netem``). Loss is an ``iptables`` statistic match on what enters the controller's namespace. The link
-can be cut (both ends down: carrier lost) and healed.
+``netem``). Loss is an ``iptables`` statistic match on what enters the controller's namespace, or, where
+``iptables`` is missing (or ``loss_via='relay'``), the relay dropping frames into that namespace at
+random. The link can be cut (both ends down: carrier lost) and healed.
 
 Names carry a tag (default: this process's pid) so that two runs never collide: namespaces
 ``pantilt-<tag>-hw`` and ``pantilt-<tag>-ctl``, interfaces ``pantilt-<tag>h`` and ``pantilt-<tag>c``
 (15 characters at most, the kernel's limit; pids here are below 32768). Needs root (``CAP_NET_ADMIN``)
-and ``ip`` (iproute2); loss needs ``iptables``. ``missing_requirements`` names what is missing.
+and ``ip`` (iproute2); loss uses ``iptables`` where it is installed. ``missing_requirements`` names what is
+missing.
 """
 
 from __future__ import annotations
@@ -91,6 +93,8 @@ class TwoHosts:
         relay_log: Where the relay's own lines go (default: this process's stderr).
         relay_priority: SCHED_FIFO priority of the relay (0: the default scheduler, where a busy host's
             load holds frames up: 5 ms asked, 23 ms median and 217 ms at worst seen on 2 loaded cores).
+        loss_via: ``'iptables'`` (a statistic match), ``'relay'`` (the link is the relay, which drops the
+            frames), or ``'auto'``: iptables where it is installed, else the relay.
 
     Raises:
         NetnsError: On a tag too long for an interface name, a negative delay, or (``create``) a command
@@ -98,10 +102,15 @@ class TwoHosts:
     """
 
     def __init__(self, tag: str | int | None = None, *, delay_s: float = 0.0,
-                 relay_log: Path | None = None, relay_priority: int = 0) -> None:
+                 relay_log: Path | None = None, relay_priority: int = 0, loss_via: str = 'auto') -> None:
         self.tag = str(os.getpid() if tag is None else tag)
         if not delay_s >= 0.0:
             raise NetnsError(f'delay_s: >= 0 expected, got {delay_s!r}')
+        if loss_via not in ('auto', 'iptables', 'relay'):
+            raise NetnsError(f"loss_via: 'auto', 'iptables' or 'relay' expected, got {loss_via!r}")
+        if loss_via == 'auto':
+            loss_via = 'iptables' if shutil.which('iptables') is not None else 'relay'
+        self.loss_via = loss_via
         self.delay_s = float(delay_s)
         self.hardware_ns = f'pantilt-{self.tag}-hw'
         self.controller_ns = f'pantilt-{self.tag}-ctl'
@@ -121,8 +130,8 @@ class TwoHosts:
 
     @property
     def kind(self) -> str:
-        """``'veth'`` or ``'relay'`` (TAP devices and the delaying relay)."""
-        return 'relay' if self.delay_s > 0.0 else 'veth'
+        """``'veth'`` or ``'relay'`` (TAP devices and the relay: for a delay, or for the loss)."""
+        return 'relay' if self.delay_s > 0.0 or self.loss_via == 'relay' else 'veth'
 
     @property
     def loss(self) -> float:
@@ -180,6 +189,9 @@ class TwoHosts:
                 except subprocess.TimeoutExpired:
                     self._relay.kill()
                     self._relay.wait()
+            for pipe in (self._relay.stdin, self._relay.stdout):
+                if pipe is not None:
+                    pipe.close()
             self._relay = None
         if self._relay_out is not None:
             self._relay_out.close()
@@ -195,11 +207,11 @@ class TwoHosts:
 
     def _start_relay(self) -> None:
         cmd = [sys.executable, '-m', 'pantilt_tools.launch.tap_relay',
-               '--delay-ms', repr(self.delay_s * 1e3), '--priority', str(self._relay_priority),
+               '--delay-ms', repr(self.delay_s * 1e3), '--priority', str(self._relay_priority), '--control',
                f'{self.hardware_ns}:{self.hardware_if}', f'{self.controller_ns}:{self.controller_if}']
         stderr = open(self._relay_log, 'a') if self._relay_log is not None else None
         self._relay_out = stderr
-        self._relay = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+        self._relay = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                        stderr=stderr, text=True)
         line = self._relay.stdout.readline() if self._relay.stdout is not None else ''
         if not line.startswith('ready'):
@@ -222,13 +234,20 @@ class TwoHosts:
         """Drop packets entering the controller's namespace over the link at random (0 removes the rule).
 
         Args:
-            probability: Per-packet drop probability, 0..1 (``iptables -m statistic --mode random``).
+            probability: Per-packet drop probability, 0..1 (``iptables -m statistic --mode random``, or
+                per frame in the relay).
 
         Raises:
             NetnsError: Out of range, or iptables failed (not installed, say).
         """
         if not 0.0 <= probability <= 1.0:
             raise NetnsError(f'loss: a probability in 0..1 expected, got {probability!r}')
+        if self.loss_via == 'relay':
+            answer = self._ask_relay(f'loss {probability!r}')
+            if not answer.startswith('loss '):
+                raise NetnsError(f'tap relay refused the loss {probability!r}: {answer}')
+            self._loss = probability
+            return
         ipt = [*self.exec_prefix(self.controller_ns), 'iptables']
         self._dropped += self._rule_drops()
         _run([*ipt, '-F', 'INPUT'])
@@ -238,8 +257,20 @@ class TwoHosts:
         self._loss = probability
 
     def dropped_packets(self) -> int:
-        """Packets the loss rules have dropped since the link was made."""
+        """Packets (frames, with the relay) the loss has dropped since the link was made."""
+        if self.loss_via == 'relay':
+            answer = self._ask_relay('count')
+            return int(answer.split()[1]) if answer.startswith('lost ') else 0
         return self._dropped + self._rule_drops()
+
+    def _ask_relay(self, command: str) -> str:
+        """Send one control line to the relay; its one-line answer."""
+        relay = self._relay
+        if relay is None or relay.poll() is not None or relay.stdin is None or relay.stdout is None:
+            raise NetnsError('tap relay is not running')
+        relay.stdin.write(command + '\n')
+        relay.stdin.flush()
+        return relay.stdout.readline().strip()
 
     def _rule_drops(self) -> int:
         if shutil.which('iptables') is None:
