@@ -388,6 +388,16 @@ class AdaptiveSlidingController:
         self._level_ms = self._level_ms + a * (x_tilde**2 - self._level_ms)
 
     @property
+    def estimator_counts(self) -> dict[str, int]:
+        """The frequency estimator's window restarts (empty for the fixed basis).
+
+        ``freq_changes``: a change of the disturbance seen; ``freq_gaps``: a gap in the samples.
+        """
+        if self._estimator is None:
+            return {}
+        return {'freq_changes': self._estimator.changes, 'freq_gaps': self._estimator.restarts}
+
+    @property
     def frequencies_hz(self) -> np.ndarray:
         """Frequencies of the basis pairs now in use, Hz (active ones only for the adaptive basis)."""
         if self._adaptive is None:

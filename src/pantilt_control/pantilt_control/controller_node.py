@@ -738,6 +738,8 @@ class ControllerNode(ParameterRefusals, Node):
             # are behind the clock); any after it would be stale time kept
             'out_of_order_since_time_reset': (self._out_of_order() - self._order_mark
                                               if self._order_mark is not None else 0),
+            **getattr(self._law, 'estimator_counts', {}),
+            'frequencies_hz': ' '.join(f'{f:.3f}' for f in getattr(self._law, 'frequencies_hz', ())),
             'state_file': self._state_file or 'off', 'warm_start': self._warm_start,
             'state_saves': self._state_saves, 'state_save_errors': self._state_save_errors,
             'clock_refused': getattr(self.executor, 'clock_refused', 0),   # pantilt_runtime's executor

@@ -570,3 +570,19 @@ def test_time_jumping_back_resets_the_node_and_counts_what_came_before_it_apart(
     rig.frame(0.3, 0.01, -0.01)
     status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
     assert status['out_of_order_since_time_reset'] == '1'
+
+
+def test_diagnostics_carry_the_asc_frequency_estimators_window_restarts_and_tones(make_rig) -> None:
+    rig = make_rig(controller='asc')
+    for k in range(1, 4):
+        rig.step(0.1 * k)
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['freq_changes'] == '0' and status['freq_gaps'] == '0'
+    assert status['frequencies_hz'] == ''            # no tone placed yet
+    rig.node.law._estimator.changes = 2               # as a change of the disturbance would count
+    rig.node.law._adaptive.set_slot(0, 0.5)
+    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    assert status['freq_changes'] == '2' and status['frequencies_hz'] == '0.500'
+    avc = make_rig(controller='avc')
+    status = {kv.key: kv.value for kv in avc.node.diagnostics().values}
+    assert 'freq_changes' not in status and status['frequencies_hz'] == ''
