@@ -13,6 +13,10 @@
       delta: 0.0
       derivative_tau_s: 0.0
       eta: 1.5
+      # added after the run, as it ran: these parameters came later (2026-12-25) with other defaults
+      freq_change_ratio: 0.0
+      inner_feedforward: false
+      lost_hold_hz: 0.0
       freq_drop_after: 5
       freq_max_gap_s: 1.0
       freq_max_hz: 1.2

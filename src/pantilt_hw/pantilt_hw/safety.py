@@ -189,7 +189,11 @@ class CommandWatchdog:
 
 @dataclass
 class SafetyCounters:
-    """What the safety layer did, for /diagnostics."""
+    """What the safety layer did, for /diagnostics.
+
+    ``clipped`` counts accepted commands whose torque exceeded the limit (each clipped where it is applied);
+    ``travel_limited`` the outputs whose torque a travel limit cut.
+    """
 
     accepted: int = 0
     dropped: dict[str, int] = field(default_factory=lambda: {s.name.lower(): 0 for s in CommandStatus
@@ -234,6 +238,9 @@ class SafetyLayer:
             return check, WatchdogEvent.NONE
         self.counters.accepted += 1
         self._command = check.torque
+        if not np.array_equal(clip_torque(check.torque, self.limits.torque_limit), check.torque):
+            # counted per command: a newer command may replace it before the next output() applies it
+            self.counters.clipped += 1
         return check, self.watchdog.feed(t)
 
     def output(self, t: float, position: ArrayLike) -> tuple[np.ndarray, WatchdogEvent]:
@@ -246,8 +253,6 @@ class SafetyLayer:
         if not self.watchdog.fresh(t):
             return np.zeros(N_JOINTS), event
         torque = clip_torque(self._command, self.limits.torque_limit)
-        if not np.array_equal(torque, self._command):
-            self.counters.clipped += 1
         limited = apply_travel_limits(torque, position, self.limits.position_min, self.limits.position_max)
         if not np.array_equal(limited, torque):
             self.counters.travel_limited += 1

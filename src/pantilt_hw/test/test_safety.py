@@ -120,9 +120,10 @@ def test_safety_layer_sequence():
     np.testing.assert_array_equal(torque, (0.0, 0.0))                      # no command yet
     check, _ = layer.submit([0.02, -1e-4], 0.0)
     assert check.accepted
+    assert layer.counters.clipped == 1                                     # counted as it comes in
     torque, event = layer.output(0.1, (0.0, 0.0))
     np.testing.assert_array_equal(torque, (0.01, -1e-4))                   # pan clipped
-    assert layer.counters.clipped == 1 and event is WatchdogEvent.NONE
+    assert layer.counters.clipped == 1 and event is WatchdogEvent.NONE     # once per command, not per step
     torque, _ = layer.output(0.1, (0.4, 0.0))
     np.testing.assert_array_equal(torque, (0.0, -1e-4))                    # pan at its max
     assert layer.counters.travel_limited == 1
@@ -142,3 +143,13 @@ def test_safety_layer_sequence():
     layer.reset()
     torque, _ = layer.output(0.5, (0.0, 0.0))
     np.testing.assert_array_equal(torque, (0.0, 0.0))
+
+
+def test_an_over_limit_command_replaced_before_it_is_applied_is_still_counted():
+    """The fault suite's race: a ±1e300 command followed within one integration step by a normal one."""
+    layer = SafetyLayer(LIMITS)
+    layer.submit([1e300, 0.0], 0.0)
+    layer.submit([0.001, 0.0], 0.0005)
+    torque, _ = layer.output(0.001, (0.0, 0.0))
+    np.testing.assert_array_equal(torque, (0.001, 0.0))
+    assert layer.counters.clipped == 1
