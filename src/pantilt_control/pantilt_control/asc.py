@@ -179,8 +179,7 @@ class AdaptiveSlidingController:
         joint-state period) set its expected hold time.
         """
         if self._hold is not None:
-            u = self._hold.command(np.asarray(joint_angle, dtype=float), np.asarray(joint_rate, dtype=float),
-                                   float(t))
+            u = self._hold.command(joint_angle, joint_rate, float(t))
         elif self.params.inner_feedforward:
             u = self._u + self._feedforward_change(float(t))
         else:

@@ -528,8 +528,11 @@ class FrequencyEstimator:
                                   dtype=bool).reshape(len(rows), self.channels)
         self.rejected += int(estimate.frequencies_hz.size - estimate.tonal_frequencies_hz.size)
 
-    def _changed(self) -> bool:
-        """``change_ratio``: the samples since the last estimate depart from its model; restart at them."""
+    def _changed(self, times: np.ndarray, values: np.ndarray) -> bool:
+        """``change_ratio``: the samples since the last estimate depart from its model; restart at them.
+
+        ``times`` (N,) and ``values`` (N, channels) are the window as buffered now.
+        """
         p = self.params
         model, until, span = self.latest, self._fitted_until, self._fitted_span
         if p.change_ratio <= 0.0 or model is None or until is None:
@@ -538,12 +541,10 @@ class FrequencyEstimator:
             return False   # a fit with broadband components in it does not extrapolate (a sea state)
         if model.frequencies_hz.size and span < 0.5 * p.window_s:
             return False   # nor does one of a few components on a short window
-        times = np.fromiter(self._t, float)
         new = times > until
         if np.count_nonzero(new) < 3:
             return False
-        values = np.stack(self._y)[new]
-        departure = float(np.sqrt(np.mean((values - model.predict(times[new])) ** 2)))
+        departure = float(np.sqrt(np.mean((values[new] - model.predict(times[new])) ** 2)))
         strongest = float(np.max(model.amplitudes)) if model.amplitudes.size else 0.0
         if departure <= p.change_ratio * model.residual_rms or departure <= p.change_min_share * strongest:
             return False
@@ -599,10 +600,10 @@ class FrequencyEstimator:
         if self._next_estimate is not None and t < self._next_estimate:
             return False
         self._next_estimate = t + self.params.update_interval_s
-        if self._changed():
+        times, values = np.fromiter(self._t, float), np.stack(self._y)
+        if self._changed(times, values):
             return False
-        times = np.fromiter(self._t, float)
-        self.latest = estimate_tones(times, np.stack(self._y), self.params)
+        self.latest = estimate_tones(times, values, self.params)
         self._fitted_until = float(times[-1])
         self._fitted_span = float(times[-1] - times[0])
         if self._changed_at is not None and self.latest.tonal.size and np.all(self.latest.tonal):
