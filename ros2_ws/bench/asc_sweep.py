@@ -32,6 +32,9 @@ from pantilt_control.asc import AdaptiveSlidingController, AscParameters, Slidin
 from pantilt_hw.plant import RigParameters
 from pantilt_tools.experiment.harness import LoopConfig, simulate
 from pantilt_tools.experiment.metrics import attenuation_db, window_rms
+from pantilt_tools.faults.cases import RELOCK_DB
+from pantilt_tools.faults.metrics import relock_time
+from pantilt_tools.faults.session import ATTENUATION_WINDOW_S
 from stewart_disturbance.waveforms import BaseMotion
 
 PAPER_CASES = [
@@ -276,15 +279,11 @@ class RestartedMotion:
         return type(before)(value, rate, accel)
 
 
-def first_window_at(trace, start_s: float, off_rms: np.ndarray, db: float = 30.0,
-                    length_s: float = 4.0) -> float:
-    """Time from ``start_s`` to the end of the first ``length_s`` window at ≥ ``db`` on both axes, s."""
-    for begin in np.arange(start_s, trace.t[-1] - length_s, 0.1):
-        mask = (trace.t >= begin) & (trace.t < begin + length_s)
-        rms = np.sqrt(np.mean(trace.camera_angle[mask] ** 2, axis=0))
-        if np.all(20.0 * np.log10(off_rms / rms) >= db):
-            return float(begin + length_s - start_s)
-    return math.nan
+def suite_relock_s(trace, since_s: float, off_rms: np.ndarray) -> float:
+    """The fault suite's re-lock figure: from ``since_s`` to the first 4-s window at 30 dB, worst axis, s."""
+    times = [relock_time(trace.t, trace.camera_angle[:, k], off_rms[k], since_s, float(trace.t[-1]),
+                         RELOCK_DB, ATTENUATION_WINDOW_S) for k in range(2)]
+    return math.nan if None in times else max(times)
 
 
 def section_restart() -> None:
@@ -297,8 +296,8 @@ def section_restart() -> None:
         cfg = LoopConfig(off_s=30.0, on_s=110.0, render=False, seed=1)
         trace = simulate(cfg, RestartedMotion(motion, 80.0, 3.0), AdaptiveSlidingController(p))
         off = np.sqrt(np.mean(trace.camera_angle[(trace.t >= 10.0) & (trace.t < 30.0)] ** 2, axis=0))
-        print(f'{name:22s} 30 dB (4-s window) {first_window_at(trace, 83.0, off):.1f} s after the restart; '
-              f'{first_window_at(trace, 30.0, off):.1f} s after switch-on')
+        print(f'{name:22s} 30 dB (4-s window) {suite_relock_s(trace, 83.0, off):.1f} s after the restart; '
+              f'{suite_relock_s(trace, 30.0, off):.1f} s after switch-on')
 
 
 def main() -> None:
