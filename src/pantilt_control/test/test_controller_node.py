@@ -349,7 +349,7 @@ def test_non_finite_joint_states_are_dropped_and_counted(make_rig) -> None:
     rig.joint_state(0.11, q=(0.0, 0.0), qd=(math.inf, 0.0))
     assert rig.node.counts['dropped_joint_states'] == 2
     assert len(rig.node._buffer) == before
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['dropped_joint_states'] == '2'
     assert status['controller'] == 'avc'
 
@@ -358,7 +358,7 @@ def test_diagnostics_report_state_rates_and_compute_time(make_rig) -> None:
     rig = make_rig(controller='asc')
     for k in range(1, 6):
         rig.step(0.1 * k)
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     for key in ('state', 'vision_rate_hz', 'joint_state_rate_hz', 'compute_time_mean_ms',
                 'compute_time_max_ms',
                 'saturation_count', 'dropped_angles', 'lost_frames'):
@@ -549,7 +549,7 @@ def test_time_jumping_back_resets_the_node_and_counts_what_came_before_it_apart(
     for k in range(10, 15):
         rig.step(0.1 * k)
     assert rig.node.law.samples == 5
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['time_resets'] == '0' and status['out_of_order_since_time_reset'] == '0'
     # the new simulator's first frame and joint state (stamps near 0) reach the node before its /clock
     rig.joint_state(0.05)
@@ -561,14 +561,14 @@ def test_time_jumping_back_resets_the_node_and_counts_what_came_before_it_apart(
     assert rig.node.law.samples == 0          # restarted from its reset state
     for k in range(2, 6):
         rig.step(0.1 * k)
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['time_resets'] == '1'
     assert status['out_of_order_angles'] == '1' and status['out_of_order_joint_states'] == '1'
     assert status['out_of_order_since_time_reset'] == '0'
     assert rig.node.state == 'running'
     # an input still behind after the reset counts there
     rig.frame(0.3, 0.01, -0.01)
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['out_of_order_since_time_reset'] == '1'
 
 
@@ -576,13 +576,13 @@ def test_diagnostics_carry_the_asc_frequency_estimators_window_restarts_and_tone
     rig = make_rig(controller='asc')
     for k in range(1, 4):
         rig.step(0.1 * k)
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['freq_changes'] == '0' and status['freq_gaps'] == '0'
     assert status['frequencies_hz'] == ''            # no tone placed yet
     rig.node.law._estimator.changes = 2               # as a change of the disturbance would count
     rig.node.law._adaptive.set_slot(0, 0.5)
-    status = {kv.key: kv.value for kv in rig.node.diagnostics().values}
+    status = _diagnostic(rig)
     assert status['freq_changes'] == '2' and status['frequencies_hz'] == '0.500'
     avc = make_rig(controller='avc')
-    status = {kv.key: kv.value for kv in avc.node.diagnostics().values}
+    status = _diagnostic(avc)
     assert 'freq_changes' not in status and status['frequencies_hz'] == ''
